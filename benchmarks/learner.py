@@ -73,8 +73,8 @@ def loop_update_s(B: int, repeats: int) -> float:
 
 
 def paper_scale_run(iterations: int) -> tuple[float, float, float]:
-    from cptmarl.experiments.config import load_config
-    from cptmarl.experiments.runner import Trainer
+    from cptmarl.training.config import load_config
+    from cptmarl.training.runner import Trainer
 
     config = load_config(
         {

@@ -3,8 +3,8 @@
 import pytest
 
 from cptmarl.errors import UserError
-from cptmarl.experiments.config import TrainConfig, load_config, parse_override
-from cptmarl.experiments.presets import get_preset
+from cptmarl.training.config import TrainConfig, load_config, parse_override
+from cptmarl.training.presets import get_preset
 
 
 def test_defaults_are_the_papers():

@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from cptmarl.envs import make_env
-from cptmarl.envs.mpe import SpreadScenario, boundary_penalty
+from cptmarl.envs.spread import SpreadScenario
+from cptmarl.envs.tag import boundary_penalty
 
 torch.set_num_threads(1)
 

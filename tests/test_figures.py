@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from cptmarl.experiments import figures
-from cptmarl.experiments.stats import RunData
+from cptmarl.reproduction import figures
+from cptmarl.reproduction.stats import RunData
 
 
 def _run(name, cols, agents, bids=None):

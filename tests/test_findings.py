@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from cptmarl.experiments import findings as fnd
-from cptmarl.experiments.stats import RunData
+from cptmarl.reproduction import findings as fnd
+from cptmarl.reproduction.stats import RunData
 
 T = 60
 SEEDS = 5

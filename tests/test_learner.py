@@ -20,9 +20,9 @@ from cptmarl.agents.risk import (
 from cptmarl.cli import main
 from cptmarl.cpt import CPTParams, cpt_estimate
 from cptmarl.errors import TrainingError, UserError
-from cptmarl.experiments import runner
-from cptmarl.experiments.config import load_config
-from cptmarl.experiments.runner import Trainer, adaptive_due, train
+from cptmarl.training import runner
+from cptmarl.training.config import load_config
+from cptmarl.training.runner import Trainer, adaptive_due, train
 
 TK92 = CPTParams(0.88, 0.88, 2.25, 0.61, 0.69)
 TIMING = ("env_steps_per_s", "updates_per_s", "wall_s")

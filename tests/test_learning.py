@@ -10,9 +10,9 @@ import torch
 
 from cptmarl.envs import make_env
 from cptmarl.envs.auction import bayes_nash_bid
-from cptmarl.experiments.config import load_config
-from cptmarl.experiments.evaluate import bid_function_rows, evaluate
-from cptmarl.experiments.runner import Trainer, train
+from cptmarl.training.config import load_config
+from cptmarl.training.evaluate import bid_function_rows, evaluate
+from cptmarl.training.runner import Trainer, train
 
 
 def test_two_risk_neutral_bidders_learn_the_bayes_nash_bid():

@@ -3,8 +3,8 @@
 import yaml
 
 from cptmarl.cli import main
-from cptmarl.experiments import presets
-from cptmarl.experiments.config import load_config
+from cptmarl.training import presets
+from cptmarl.training.config import load_config
 
 EXPECTED = {
     "tag-baseline",

@@ -5,7 +5,7 @@ import base64
 import matplotlib.pyplot as plt
 import numpy as np
 
-from cptmarl.experiments import report
+from cptmarl.reproduction import report
 
 
 def _png(path):

@@ -11,10 +11,10 @@ import pytest
 
 from cptmarl.cli import main
 from cptmarl.errors import UserError
-from cptmarl.experiments import findings as fnd
-from cptmarl.experiments import reproduce as rp
-from cptmarl.experiments import stats
-from cptmarl.experiments.figures import FIGURE_FILES
+from cptmarl.reproduction import findings as fnd
+from cptmarl.reproduction import reproduce as rp
+from cptmarl.reproduction import stats
+from cptmarl.reproduction.figures import FIGURE_FILES
 
 T = 40  # iterations the fake writes, whatever the profile asks
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from cptmarl.experiments import stats
-from cptmarl.experiments.stats import Estimate
+from cptmarl.reproduction import stats
+from cptmarl.reproduction.stats import Estimate
 
 
 def test_bootstrap_ci_brackets_mean_and_is_deterministic():

@@ -27,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cptmarl.experiments.evaluate import evaluate
+    from cptmarl.training.evaluate import evaluate
 
     summary = evaluate(args.run_dir, episodes=args.episodes, render_dir=args.render)
     print(json.dumps(summary["seeds"], indent=2))

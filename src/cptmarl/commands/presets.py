@@ -24,7 +24,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     import yaml
 
-    from cptmarl.experiments import presets
+    from cptmarl.training import presets
 
     if args.name:
         data = presets.get_preset(args.name)

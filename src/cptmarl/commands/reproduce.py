@@ -43,7 +43,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cptmarl.experiments.reproduce import reproduce, verdict_counts
+    from cptmarl.reproduction.reproduce import reproduce, verdict_counts
 
     result = reproduce(
         args.out, profile=args.profile, seeds=args.seeds, only=args.only, jobs=args.jobs

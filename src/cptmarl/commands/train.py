@@ -61,7 +61,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def config_from_args(args: argparse.Namespace):
-    from cptmarl.experiments.config import load_config, parse_override
+    from cptmarl.training.config import load_config, parse_override
 
     overrides = dict(parse_override(text) for text in args.overrides)
     for flag, key in _FLAG_KEYS.items():
@@ -77,7 +77,7 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from cptmarl.experiments.runner import train
+    from cptmarl.training.runner import train
 
     config = config_from_args(args)
     out = train(config, args.out, resume=args.resume, progress=not args.quiet)

@@ -19,7 +19,8 @@ ENV_NAMES: tuple[str, ...] = ("auction", "tag", "spread")
 
 
 def _mpe_configs() -> dict[str, type]:
-    from cptmarl.envs.mpe import SpreadConfig, TagConfig
+    from cptmarl.envs.spread import SpreadConfig
+    from cptmarl.envs.tag import TagConfig
 
     return {"tag": TagConfig, "spread": SpreadConfig}
 
@@ -61,14 +62,17 @@ def make_env(
 
         cfg = build_config(AuctionConfig, kwargs, name)
         return FirstPriceAuctionEnv(num_envs, device, seed, cfg)
-    from cptmarl.envs.mpe import make_spread, make_tag
+    if name == "tag":
+        from cptmarl.envs.tag import make_tag
 
-    factory = make_tag if name == "tag" else make_spread
-    return factory(num_envs, device, seed, **kwargs)
+        return make_tag(num_envs, device, seed, **kwargs)
+    from cptmarl.envs.spread import make_spread
+
+    return make_spread(num_envs, device, seed, **kwargs)
 
 
 def __getattr__(name: str) -> Any:
-    # TagConfig/SpreadConfig live in cptmarl.envs.mpe, which imports VMAS: load it on demand.
+    # TagConfig/SpreadConfig live in modules that import VMAS: load it on demand.
     if name in ("TagConfig", "SpreadConfig"):
         return _mpe_configs()["tag" if name == "TagConfig" else "spread"]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -15,9 +15,9 @@ import matplotlib.image as mpimg  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cptmarl.experiments import findings as fnd  # noqa: E402
-from cptmarl.experiments import stats  # noqa: E402
-from cptmarl.experiments.stats import RunData  # noqa: E402
+from cptmarl.reproduction import findings as fnd  # noqa: E402
+from cptmarl.reproduction import stats  # noqa: E402
+from cptmarl.reproduction.stats import RunData  # noqa: E402
 
 #: File stem of each figure (``<stem>.png`` and ``<stem>.pdf``).
 FIGURE_FILES = {

@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from cptmarl.experiments import findings as fnd
-from cptmarl.experiments import presets as presets_mod
-from cptmarl.experiments import stats
+from cptmarl.reproduction import findings as fnd
+from cptmarl.reproduction import stats
+from cptmarl.reproduction.profiles import EXPERIMENTS, PROFILES
+from cptmarl.training import presets as presets_mod
 
 PAPER = (
     'Lalmohammed, Gupta, Shah, Ramji. "Modeling Human Behavior Without Humans: Prospect '
@@ -34,8 +35,7 @@ def _fmt_s(seconds: float) -> str:
 
 
 def build_blocks(rep) -> list[Block]:
-    """The report's content; ``rep`` is a :class:`cptmarl.experiments.reproduce.Reproduction`."""
-    from cptmarl.experiments.reproduce import EXPERIMENTS, PROFILES
+    """The report's content; ``rep`` is a :class:`cptmarl.reproduction.reproduce.Reproduction`."""
 
     b: list[Block] = []
     b.append(("h", 1, "cptmarl reproduction report"))
@@ -75,7 +75,7 @@ def build_blocks(rep) -> list[Block]:
         (
             "p",
             "Each statistic and decision rule below was fixed in code "
-            "(`cptmarl.experiments.findings`) before any result was seen. CIs are 95% "
+            "(`cptmarl.reproduction.findings`) before any result was seen. CIs are 95% "
             "percentile bootstrap intervals over seeds.",
         )
     )
@@ -102,7 +102,7 @@ def build_blocks(rep) -> list[Block]:
 
     # ---- figures
     b.append(("h", 2, "Figures"))
-    from cptmarl.experiments.figures import FIGURE_FILES
+    from cptmarl.reproduction.figures import FIGURE_FILES
 
     for f in rep.figures_selected:
         title = EXPERIMENTS[f][0]

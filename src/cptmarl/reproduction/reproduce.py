@@ -13,7 +13,7 @@ Layout of ``out_dir``::
 Resumable: a run with ``finished.json`` is kept and skipped; a run that was interrupted is
 continued with ``resume=True``; evaluation is skipped where ``eval/summary.json`` exists.
 Training and evaluation are injectable (``train_fn``, ``evaluate_fn``); by default they are
-:func:`cptmarl.experiments.runner.train` and :func:`cptmarl.experiments.evaluate.evaluate`,
+:func:`cptmarl.training.runner.train` and :func:`cptmarl.training.evaluate.evaluate`,
 imported when first needed.
 """
 
@@ -30,120 +30,28 @@ from pathlib import Path
 from typing import Any
 
 from cptmarl.errors import UserError
-from cptmarl.experiments import presets as presets_mod
-from cptmarl.experiments import stats
-
-#: Figure id -> (what it shows, presets it needs). Figures 5 and 6 share the auction runs.
-EXPERIMENTS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "fig1": (
-        "Simple Tag: baseline vs moderate vs extreme CPT",
-        ("tag-baseline", "tag-moderate", "tag-extreme"),
-    ),
-    "fig2": (
-        "Simple Spread: baseline vs moderate vs extreme CPT",
-        ("spread-baseline", "spread-moderate", "spread-extreme"),
-    ),
-    "fig3": (
-        "Observability: opaque vs transparent risk-seeking + risk-averse pair, risk-averse pair",
-        ("spread-pair-baseline", "spread-obs-opaque", "spread-obs-mixed", "spread-obs-averse"),
-    ),
-    "fig4": (
-        "Dynamic CPT parameters vs baseline",
-        (
-            "spread-pair-baseline",
-            "spread-dynamic",
-            "spread-dynamic-moderate",
-            "spread-dynamic-extreme",
-        ),
-    ),
-    "fig5": (
-        "Auction: learned bid functions and bid distribution",
-        ("auction-cpt", "auction-neutral"),
-    ),
-    "fig6": (
-        "Auction: CPT vs neutral bidders' rewards over training",
-        ("auction-cpt", "auction-neutral"),
-    ),
-    "fig7": (
-        "Simple Spread final frames: baseline vs extreme CPT",
-        ("spread-baseline", "spread-extreme"),
-    ),
-}
-#: Runs whose evaluation renders final frames (Figure 7).
-RENDERED = ("spread-baseline", "spread-extreme")
-
-# Profiles: overrides applied over every preset, by kind of run ("all" first, then the kind).
-# quick: the whole reproduction in <= 10 minutes on 2 CPU cores; paper: the preset budgets
-# (the authors'); tiny: seconds, for the CI smoke test. Same code path for all three.
-PROFILES: dict[str, dict[str, Any]] = {
-    "paper": {
-        "description": "the authors' budgets (preset values): 10 envs x 100 steps per iteration, "
-        "100-200 iterations, 100 updates x batch 128 (auction 200 iterations, 42 x 256)",
-        "seeds": 5,
-        "eval_episodes": 10,
-        "overrides": {},
-    },
-    "quick": {
-        "description": "short runs (50-80 iterations of 8 envs x 25 steps, 25 updates x batch "
-        "128, 3 seeds) to check the pipeline and see trends in <= 10 minutes on 2 cores; far "
-        "below the paper's budget",
-        "seeds": 3,
-        "eval_episodes": 5,
-        "overrides": {
-            "all": {
-                "iterations": 50,
-                "num_envs": 8,
-                "steps_per_iteration": 25,
-                "updates_per_iteration": 25,
-                "batch_size": 128,
-                "buffer_size": 20000,
-                "checkpoint_every": 10,
-            },
-            "mpe": {"env_kwargs": {"max_steps": 25}},
-            "dynamic": {"iterations": 80, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
-            "auction": {"iterations": 80},
-        },
-    },
-    "tiny": {
-        "description": "smoke-test budget (seconds): 2 iterations x 1 env x 5 steps, "
-        "2 updates x batch 8",
-        "seeds": 2,
-        "eval_episodes": 1,
-        "overrides": {
-            "all": {
-                "iterations": 2,
-                "num_envs": 1,
-                "steps_per_iteration": 5,
-                "updates_per_iteration": 2,
-                "batch_size": 8,
-                "buffer_size": 1000,
-                "hidden": [16, 16],
-                "checkpoint_every": 1,
-            },
-            "mpe": {"env_kwargs": {"max_steps": 5}},
-            "dynamic": {"iterations": 3, "adaptive": {"freeze_iterations": 1, "update_every": 1}},
-        },
-    },
-}
+from cptmarl.reproduction import stats
+from cptmarl.reproduction.profiles import EXPERIMENTS, PROFILES, RENDERED
+from cptmarl.training import presets as presets_mod
 
 TrainFn = Callable[..., Any]
 EvaluateFn = Callable[..., Any]
 
 
 def _default_train(config, out_dir: Path, resume: bool = False):
-    from cptmarl.experiments.runner import train
+    from cptmarl.training.runner import train
 
     return train(config, out_dir, resume=resume)
 
 
 def _default_evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None):
-    from cptmarl.experiments.evaluate import evaluate
+    from cptmarl.training.evaluate import evaluate
 
     return evaluate(run_dir, episodes=episodes, render_dir=render_dir)
 
 
 def _default_make_config(mapping: dict[str, Any]):
-    from cptmarl.experiments.config import load_config
+    from cptmarl.training.config import load_config
 
     return load_config(mapping)
 
@@ -414,7 +322,7 @@ def reproduce(
     for p, run in runs.items():
         write_aggregates(run, out_dir / "aggregates" / f"{p}.csv")
 
-    from cptmarl.experiments import figures, findings, report
+    from cptmarl.reproduction import figures, findings, report
 
     result = Reproduction(
         out_dir=out_dir,

@@ -1,0 +1,1 @@
+"""Reproduction of the paper: profiles, findings, statistics, figures, report, the pipeline."""

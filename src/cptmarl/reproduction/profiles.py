@@ -1,0 +1,101 @@
+"""What a reproduction runs: the figures with the presets each needs, and the budget profiles.
+
+Plain data, imported by the pipeline (:mod:`~cptmarl.reproduction.reproduce`) and the report.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: Figure id -> (what it shows, presets it needs). Figures 5 and 6 share the auction runs.
+EXPERIMENTS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "fig1": (
+        "Simple Tag: baseline vs moderate vs extreme CPT",
+        ("tag-baseline", "tag-moderate", "tag-extreme"),
+    ),
+    "fig2": (
+        "Simple Spread: baseline vs moderate vs extreme CPT",
+        ("spread-baseline", "spread-moderate", "spread-extreme"),
+    ),
+    "fig3": (
+        "Observability: opaque vs transparent risk-seeking + risk-averse pair, risk-averse pair",
+        ("spread-pair-baseline", "spread-obs-opaque", "spread-obs-mixed", "spread-obs-averse"),
+    ),
+    "fig4": (
+        "Dynamic CPT parameters vs baseline",
+        (
+            "spread-pair-baseline",
+            "spread-dynamic",
+            "spread-dynamic-moderate",
+            "spread-dynamic-extreme",
+        ),
+    ),
+    "fig5": (
+        "Auction: learned bid functions and bid distribution",
+        ("auction-cpt", "auction-neutral"),
+    ),
+    "fig6": (
+        "Auction: CPT vs neutral bidders' rewards over training",
+        ("auction-cpt", "auction-neutral"),
+    ),
+    "fig7": (
+        "Simple Spread final frames: baseline vs extreme CPT",
+        ("spread-baseline", "spread-extreme"),
+    ),
+}
+#: Runs whose evaluation renders final frames (Figure 7).
+RENDERED = ("spread-baseline", "spread-extreme")
+
+# Profiles: overrides applied over every preset, by kind of run ("all" first, then the kind).
+# quick: the whole reproduction in <= 10 minutes on 2 CPU cores; paper: the preset budgets
+# (the authors'); tiny: seconds, for the CI smoke test. Same code path for all three.
+PROFILES: dict[str, dict[str, Any]] = {
+    "paper": {
+        "description": "the authors' budgets (preset values): 10 envs x 100 steps per iteration, "
+        "100-200 iterations, 100 updates x batch 128 (auction 200 iterations, 42 x 256)",
+        "seeds": 5,
+        "eval_episodes": 10,
+        "overrides": {},
+    },
+    "quick": {
+        "description": "short runs (50-80 iterations of 8 envs x 25 steps, 25 updates x batch "
+        "128, 3 seeds) to check the pipeline and see trends in <= 10 minutes on 2 cores; far "
+        "below the paper's budget",
+        "seeds": 3,
+        "eval_episodes": 5,
+        "overrides": {
+            "all": {
+                "iterations": 50,
+                "num_envs": 8,
+                "steps_per_iteration": 25,
+                "updates_per_iteration": 25,
+                "batch_size": 128,
+                "buffer_size": 20000,
+                "checkpoint_every": 10,
+            },
+            "mpe": {"env_kwargs": {"max_steps": 25}},
+            "dynamic": {"iterations": 80, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
+            "auction": {"iterations": 80},
+        },
+    },
+    "tiny": {
+        "description": "smoke-test budget (seconds): 2 iterations x 1 env x 5 steps, "
+        "2 updates x batch 8",
+        "seeds": 2,
+        "eval_episodes": 1,
+        "overrides": {
+            "all": {
+                "iterations": 2,
+                "num_envs": 1,
+                "steps_per_iteration": 5,
+                "updates_per_iteration": 2,
+                "batch_size": 8,
+                "buffer_size": 1000,
+                "hidden": [16, 16],
+                "checkpoint_every": 1,
+            },
+            "mpe": {"env_kwargs": {"max_steps": 5}},
+            "dynamic": {"iterations": 3, "adaptive": {"freeze_iterations": 1, "update_every": 1}},
+        },
+    },
+}

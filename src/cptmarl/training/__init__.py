@@ -1,0 +1,1 @@
+"""Training: config, the runner, evaluation and run-directory io."""

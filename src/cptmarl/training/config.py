@@ -1,0 +1,286 @@
+"""Training configuration: one flat, typed record of every hyperparameter of a run.
+
+A config is plain data (YAML or a dict). ``load_config`` merges, in order: the defaults below,
+a preset or config file (which may name a ``base`` preset), then command-line overrides, and
+validates the result so that a typo or an out-of-range value is a one-line ``UserError``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cptmarl.errors import UserError
+
+ENVS = ("auction", "tag", "spread")
+VARIANTS = ("maddpg", "cpt", "observability", "dynamic")
+#: Keys a preset may carry that describe it rather than configure training.
+PRESET_META_KEYS = ("name", "description", "paper_ref", "provenance", "base", "experiment")
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig:
+    """Schedule and weights of the adaptive CPT parameters (paper §5.2)."""
+
+    kappa: float = 1.0e-3  # weight of the Bellman-gap loss L_b
+    rho: float = 1.0e-3  # weight of the return loss L_r
+    freeze_iterations: int = 20  # no update before this iteration (0-based)
+    update_every: int = 10  # then one update every this many iterations
+    lr: float = 1.0  # SGD step size (SGD, so that kappa and rho set the step; Adam would not)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Every setting of a training run. Defaults are the paper's (§6.1) and authors' budgets."""
+
+    env: str = "spread"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    variant: str = "maddpg"
+    #: "neutral", a CPT preset name, a mapping of CPT parameters, or a list of those per agent.
+    agents: Any = "neutral"
+    #: Observability: "all", "self", or per agent the list of agent indices it sees.
+    visibility: Any = "all"
+    iterations: int = 100
+    num_envs: int = 10
+    steps_per_iteration: int = 100
+    updates_per_iteration: int = 100
+    batch_size: int = 128
+    buffer_size: int = 200_000
+    lr_actor: float = 1.0e-4
+    lr_critic: float = 1.0e-3
+    gamma: float = 0.99
+    tau: float = 0.01
+    hidden: tuple[int, ...] = (128, 128)
+    sigma_start: float = 0.9
+    sigma_end: float = 0.1
+    nu: float = 1.0
+    min_terminal: int = 2
+    exp_clip: float = 10.0
+    grad_clip: float | None = None
+    adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)
+    seeds: tuple[int, ...] = (0,)
+    device: str = "cpu"
+    threads: int = 1
+    checkpoint_every: int = 10
+    tensorboard: bool = False
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        d["seeds"] = list(self.seeds)
+        return d
+
+
+_FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+_ADAPTIVE_FIELDS = {f.name for f in dataclasses.fields(AdaptiveConfig)}
+
+
+def read_yaml(path: str | Path) -> dict[str, Any]:
+    """Read a YAML mapping, turning a missing or malformed file into a one-line UserError."""
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"config file {str(path)!r} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else "parse error"
+        raise UserError(f"config file {str(path)!r} is not valid YAML: {first}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise UserError(f"config file {str(path)!r} must hold a mapping, got {type(data).__name__}")
+    return data
+
+
+def _resolve_base(data: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:
+    """Expand a ``base: <preset name>`` key: the preset's values, overridden by ``data``."""
+    data = dict(data)
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if depth > 8:
+        raise UserError("config 'base' chain is longer than 8 (a cycle?)")
+    from cptmarl.training.presets import get_preset  # presets are data; loaded on demand
+
+    merged = _resolve_base(get_preset(str(base)), depth + 1)
+    merged.update({k: v for k, v in data.items() if k != "adaptive"})
+    if "adaptive" in data:
+        merged["adaptive"] = {**merged.get("adaptive", {}), **data["adaptive"]}
+    return merged
+
+
+def _check(cond: bool, message: str) -> None:
+    if not cond:
+        raise UserError(message)
+
+
+def build_config(data: Mapping[str, Any]) -> TrainConfig:
+    """Validate a mapping (meta keys allowed) and build a :class:`TrainConfig`."""
+    data = _resolve_base(data)
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in PRESET_META_KEYS:
+            continue
+        if key not in _FIELDS:
+            allowed = ", ".join(sorted(_FIELDS))
+            raise UserError(f"unknown config key {key!r}; allowed keys: {allowed}")
+        kwargs[key] = value
+    if "adaptive" in kwargs:
+        adaptive = kwargs["adaptive"] or {}
+        _check(isinstance(adaptive, Mapping), "adaptive must be a mapping")
+        unknown = set(adaptive) - _ADAPTIVE_FIELDS
+        _check(
+            not unknown,
+            f"unknown adaptive key(s) {sorted(unknown)}; allowed: {sorted(_ADAPTIVE_FIELDS)}",
+        )
+        kwargs["adaptive"] = AdaptiveConfig(**adaptive)
+    if "hidden" in kwargs:
+        kwargs["hidden"] = _int_tuple(kwargs["hidden"], "hidden")
+    if "seeds" in kwargs:
+        kwargs["seeds"] = _int_tuple(kwargs["seeds"], "seeds")
+    if "env_kwargs" in kwargs:
+        _check(isinstance(kwargs["env_kwargs"] or {}, Mapping), "env_kwargs must be a mapping")
+        kwargs["env_kwargs"] = dict(kwargs["env_kwargs"] or {})
+    config = TrainConfig(**kwargs)
+    validate(config)
+    return config
+
+
+def _int_tuple(value: Any, name: str) -> tuple[int, ...]:
+    items = [value] if isinstance(value, int) else value
+    try:
+        out = tuple(int(v) for v in items)
+        ok = all(float(v) == int(v) for v in items)
+    except (TypeError, ValueError):
+        ok = False
+    _check(ok, f"{name} must be a list of integers, got {value!r}")
+    return out
+
+
+def validate(c: TrainConfig) -> None:
+    """Raise a one-line UserError for the first invalid setting of ``c``."""
+    _check(c.env in ENVS, f"unknown env {c.env!r}; choose one of {', '.join(ENVS)}")
+    _check(
+        c.variant in VARIANTS, f"unknown variant {c.variant!r}; choose one of {', '.join(VARIANTS)}"
+    )
+    for name in (
+        "iterations",
+        "num_envs",
+        "steps_per_iteration",
+        "batch_size",
+        "buffer_size",
+        "threads",
+        "checkpoint_every",
+        "min_terminal",
+    ):
+        value = getattr(c, name)
+        minimum = 0 if name == "iterations" else 1
+        _check(
+            isinstance(value, int) and not isinstance(value, bool) and value >= minimum,
+            f"{name} must be an integer >= {minimum}, got {value!r}",
+        )
+    _check(
+        c.buffer_size >= max(c.num_envs, c.batch_size),
+        f"buffer_size ({c.buffer_size}) must be at least num_envs ({c.num_envs}) and "
+        f"batch_size ({c.batch_size})",
+    )
+    _check(
+        isinstance(c.updates_per_iteration, int) and c.updates_per_iteration >= 0,
+        f"updates_per_iteration must be an integer >= 0, got {c.updates_per_iteration!r}",
+    )
+    for name in ("lr_actor", "lr_critic", "tau", "exp_clip"):
+        value = getattr(c, name)
+        _check(_is_real(value) and value > 0, f"{name} must be a number > 0, got {value!r}")
+    _check(_is_real(c.gamma) and 0 <= c.gamma <= 1, f"gamma must be in [0, 1], got {c.gamma!r}")
+    _check(_is_real(c.tau) and c.tau <= 1, f"tau must be in (0, 1], got {c.tau!r}")
+    for name in ("sigma_start", "sigma_end", "nu"):
+        value = getattr(c, name)
+        _check(
+            _is_real(value) and (value >= 0 or name == "nu"),
+            f"{name} must be a number{' >= 0' if name != 'nu' else ''}, got {value!r}",
+        )
+    _check(
+        c.grad_clip is None or (_is_real(c.grad_clip) and c.grad_clip > 0),
+        f"grad_clip must be null or a number > 0, got {c.grad_clip!r}",
+    )
+    _check(
+        len(c.hidden) >= 1 and all(h >= 1 for h in c.hidden),
+        f"hidden must list at least one layer width >= 1, got {list(c.hidden)}",
+    )
+    _check(
+        len(c.seeds) >= 1 and len(set(c.seeds)) == len(c.seeds) and min(c.seeds) >= 0,
+        f"seeds must be distinct integers >= 0, got {list(c.seeds)}",
+    )
+    _check(
+        c.device == "cpu" or c.device.startswith("cuda"),
+        f"device must be 'cpu' or 'cuda[:N]', got {c.device!r}",
+    )
+    a = c.adaptive
+    for name in ("kappa", "rho", "lr"):
+        value = getattr(a, name)
+        _check(_is_real(value) and value >= 0, f"adaptive.{name} must be >= 0, got {value!r}")
+    _check(
+        isinstance(a.freeze_iterations, int) and a.freeze_iterations >= 0,
+        f"adaptive.freeze_iterations must be an integer >= 0, got {a.freeze_iterations!r}",
+    )
+    _check(
+        isinstance(a.update_every, int) and a.update_every >= 1,
+        f"adaptive.update_every must be an integer >= 1, got {a.update_every!r}",
+    )
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key=value`` with a YAML value (``nu=0.5``, ``env_kwargs.n_agents=4``)."""
+    if "=" not in text:
+        raise UserError(f"override {text!r} must look like key=value")
+    key, raw = text.split("=", 1)
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise UserError(f"override {text!r}: value is not valid YAML") from None
+    return key.strip(), value
+
+
+def load_config(
+    source: str | Path | Mapping[str, Any] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> TrainConfig:
+    """Build a config from a file path, a preset name, or a mapping, then apply ``overrides``.
+
+    Overrides may use dotted keys for nested mappings (``env_kwargs.n_agents``,
+    ``adaptive.kappa``); they win over the source.
+    """
+    if source is None:
+        data: dict[str, Any] = {}
+    elif isinstance(source, Mapping):
+        data = dict(source)
+    elif Path(source).suffix in (".yaml", ".yml") or Path(source).exists():
+        data = read_yaml(source)
+    else:
+        data = {"base": str(source)}
+    data = _resolve_base(data)
+    for key, value in (overrides or {}).items():
+        if "." in key:
+            outer, inner = key.split(".", 1)
+            nested = dict(data.get(outer) or {})
+            nested[inner] = value
+            data[outer] = nested
+        else:
+            data[key] = value
+    return build_config(data)
+
+
+def dump_config(config: TrainConfig, path: Path) -> None:
+    from cptmarl.training.io import atomic_write_text
+
+    atomic_write_text(path, yaml.safe_dump(config.to_dict(), sort_keys=False))

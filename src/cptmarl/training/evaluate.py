@@ -1,0 +1,112 @@
+"""Noise-free evaluation of a trained run: returns, env metrics, bid functions, final frames."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from cptmarl.envs import make_env
+from cptmarl.errors import UserError
+from cptmarl.training.config import load_config
+from cptmarl.training.io import atomic_write_csv, atomic_write_json
+from cptmarl.training.runner import build, derive_seed, split_actions, stack_obs
+
+_EVAL = 11  # randomness stream of evaluation episodes (apart from training's)
+
+
+def latest_policy(run_dir: Path) -> Path:
+    policies = sorted((run_dir / "checkpoints").glob("policy_iter_*.pt"))
+    if not policies:
+        raise UserError(f"{str(run_dir)!r} has no checkpoints/policy_iter_*.pt; train it first")
+    return policies[-1]
+
+
+@torch.no_grad()
+def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) -> dict[str, Any]:
+    """Play ``episodes`` noise-free episodes per seed with the run's latest policy.
+
+    Writes ``run_dir/eval/summary.json``; for the auction also ``run_dir/eval/bids.csv``
+    (seed, agent, value, bid on the grid 0, 1, ..., v_max); with ``render_dir`` (tag/spread) a
+    PNG of the final state of one episode per seed, ``render_dir/final_seed{s}.png``.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"{str(run_dir)!r} is not a run directory (no config.yaml)")
+    if episodes < 1:
+        raise UserError(f"episodes must be >= 1, got {episodes}")
+    config = load_config(run_dir / "config.yaml")
+    setup = build(config)
+    policy = torch.load(latest_policy(run_dir), map_location=setup.device, weights_only=False)
+    learner = setup.learner
+    learner.actor.load_state_dict(policy["actor"])
+    envs = [
+        make_env(config.env, episodes, setup.device, derive_seed(s, _EVAL), **config.env_kwargs)
+        for s in config.seeds
+    ]
+    names = setup.agent_names
+    obs = stack_obs(
+        [env.reset(seed=derive_seed(s, _EVAL)) for env, s in zip(envs, config.seeds, strict=True)],
+        learner.D,
+    )
+    S, E, N = len(envs), episodes, len(names)
+    returns = torch.zeros(S, E, N)
+    done = torch.zeros(S, E, dtype=torch.bool)
+    end_metrics: dict[str, torch.Tensor] = {}
+    max_steps = envs[0].max_steps
+    for _ in range(max_steps):
+        actions = learner.act(obs, 0.0)
+        results = [
+            env.step(a)
+            for env, a in zip(envs, split_actions(actions, envs[0].action_dims), strict=True)
+        ]
+        live = (~done).unsqueeze(-1).float()
+        returns += torch.stack([r[1] for r in results]).cpu() * live
+        ended = torch.stack([r[2] | r[3] for r in results]).cpu()
+        for name in results[0][4].get("metrics", {}):
+            m = torch.stack([r[4]["metrics"][name] for r in results]).cpu().float()
+            end_metrics.setdefault(name, torch.zeros(S, E))
+            end_metrics[name] += torch.where(ended & ~done, m, torch.zeros_like(m))
+        done |= ended
+        obs = stack_obs([r[0] for r in results], learner.D)
+        if bool(done.all()):
+            break
+    if render_dir is not None and hasattr(envs[0], "save_png"):
+        for env, s in zip(envs, config.seeds, strict=True):
+            env.save_png(Path(render_dir) / f"final_seed{s}.png", final=True)
+    summary: dict[str, Any] = {
+        "episodes_per_seed": episodes,
+        "policy_iteration": policy["iteration"],
+        "seeds": {},
+    }
+    for j, s in enumerate(config.seeds):
+        summary["seeds"][str(s)] = {
+            "return": {n: float(returns[j, :, i].mean()) for i, n in enumerate(names)},
+            "metrics@end": {k: float(v[j].mean()) for k, v in end_metrics.items()},
+        }
+    out = run_dir / "eval"
+    atomic_write_json(out / "summary.json", summary)
+    if config.env == "auction":
+        rows = bid_function_rows(learner, envs[0], config.seeds, names)
+        atomic_write_csv(out / "bids.csv", ["seed", "agent", "value", "bid"], rows)
+        summary["bids_csv"] = str(out / "bids.csv")
+    return summary
+
+
+def bid_function_rows(learner, env, seeds, names) -> list[dict[str, Any]]:
+    """Each agent's noise-free bid at every integer value 0..v_max."""
+    from cptmarl.envs.auction import action_to_bid
+
+    v_max = env.v_max
+    values = torch.arange(0, int(v_max) + 1, dtype=torch.float32, device=learner.device)
+    S, N = len(seeds), len(names)
+    obs = (values / v_max).view(1, 1, -1, 1).expand(S, N, -1, 1)
+    obs = torch.nn.functional.pad(obs, (0, learner.D - 1))
+    bids = action_to_bid(learner.act(obs, 0.0)[..., 0], v_max).cpu()  # [S, N, V]
+    return [
+        {"seed": s, "agent": n, "value": float(v), "bid": round(float(bids[j, i, k]), 6)}
+        for j, s in enumerate(seeds)
+        for i, n in enumerate(names)
+        for k, v in enumerate(values.tolist())
+    ]

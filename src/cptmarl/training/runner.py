@@ -1,0 +1,493 @@
+"""Train a config: rollouts, updates, logging, checkpoints and exact resume.
+
+One iteration = reset every env copy (seeded from the run seed and the iteration), collect
+``steps_per_iteration`` steps with Gaussian exploration noise, then ``updates_per_iteration``
+learner updates. Because each iteration starts from a seeded reset, the state to save between
+iterations is just the learner, the replay buffer and the learner's random generators — and a
+resumed run reproduces an uninterrupted one exactly (CPU). With the default
+``steps_per_iteration = max_steps`` (100) an iteration is one episode per env copy, as in the
+authors' runs (10 envs x 100 steps = 1000 frames).
+
+All seeds of a run train side by side as independent stacked copies: each seed has its own env
+object, replay rows, exploration noise and initial weights, each drawn from its own generator.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec
+from cptmarl.agents.replay import ReplayBuffer
+from cptmarl.agents.risk import build_profiles
+from cptmarl.envs import make_env
+from cptmarl.errors import TrainingError, UserError
+from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
+from cptmarl.training.config import TrainConfig, dump_config
+from cptmarl.training.io import (
+    atomic_torch_save,
+    atomic_write_csv,
+    atomic_write_json,
+)
+
+CHECKPOINT = "checkpoints/last.pt"
+FINISHED = "finished.json"
+
+# Streams of randomness, one generator each per seed (offsets keep them apart).
+_INIT, _NOISE, _REPLAY, _ENV = 0, 1, 2, 3
+
+
+def derive_seed(seed: int, stream: int, iteration: int = 0) -> int:
+    """A distinct 63-bit seed for (run seed, stream, iteration)."""
+    return (seed * 1_000_003 + stream * 7_919 + iteration * 104_729 + 12345) % (2**63 - 1)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise UserError(f"device {name!r} requested but CUDA is not available; use --device cpu")
+    return torch.device(name)
+
+
+@dataclass
+class Setup:
+    """Everything a run builds from its config (also used by evaluation)."""
+
+    config: TrainConfig
+    device: torch.device
+    envs: list[Any]
+    learner: CPTMADDPG
+    agent_names: list[str]
+    risks: list[Any]
+
+
+def build(config: TrainConfig) -> Setup:
+    """Envs (one per seed), risk profiles and the learner, freshly initialised."""
+    torch.set_num_threads(config.threads)
+    device = resolve_device(config.device)
+    envs = [
+        make_env(config.env, config.num_envs, device, derive_seed(s, _ENV), **config.env_kwargs)
+        for s in config.seeds
+    ]
+    env = envs[0]
+    names = list(env.agent_names)
+    risks = parse_agents(config.agents, names)
+    visibility = parse_visibility(config.visibility, env.n_agents)
+    try:
+        profiles = build_profiles(risks, len(config.seeds), visibility, device)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    spec = LearnerSpec(
+        n_seeds=len(config.seeds),
+        obs_dims=tuple(env.obs_dims),
+        action_dims=tuple(env.action_dims),
+        variant=config.variant,
+        hidden=tuple(config.hidden),
+        lr_actor=config.lr_actor,
+        lr_critic=config.lr_critic,
+        gamma=config.gamma,
+        tau=config.tau,
+        nu=config.nu,
+        min_terminal=config.min_terminal,
+        exp_clip=config.exp_clip,
+        grad_clip=config.grad_clip,
+        adaptive_kappa=config.adaptive.kappa,
+        adaptive_rho=config.adaptive.rho,
+        adaptive_lr=config.adaptive.lr,
+    )
+    init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
+    learner = CPTMADDPG(spec, profiles, init_gens, device)
+    return Setup(config, device, envs, learner, names, risks)
+
+
+def _generator(seed: int, device: torch.device | str) -> torch.Generator:
+    g = torch.Generator(device=device)
+    g.manual_seed(seed)
+    return g
+
+
+def stack_obs(per_seed: list[list[torch.Tensor]], width: int) -> torch.Tensor:
+    """Per-seed lists of per-agent ``[E, d_i]`` observations -> padded ``[S, N, E, width]``."""
+    rows = []
+    for obs in per_seed:
+        padded = [torch.nn.functional.pad(o, (0, width - o.shape[-1])) for o in obs]
+        rows.append(torch.stack(padded))
+    return torch.stack(rows)
+
+
+def split_actions(actions: torch.Tensor, action_dims: list[int]) -> list[list[torch.Tensor]]:
+    """``[S, N, E, A]`` -> per seed, per agent ``[E, a_i]``."""
+    return [[a[i, :, :d] for i, d in enumerate(action_dims)] for a in actions]
+
+
+def sigma_at(config: TrainConfig, iteration: int) -> float:
+    """Exploration noise, annealed linearly from sigma_start to sigma_end over the run."""
+    frac = iteration / max(1, config.iterations - 1)
+    return config.sigma_start + (config.sigma_end - config.sigma_start) * min(1.0, frac)
+
+
+def adaptive_due(config: TrainConfig, iteration: int) -> bool:
+    """Adaptive parameters: frozen before ``freeze_iterations``, then every ``update_every``."""
+    a = config.adaptive
+    return (
+        config.variant == "dynamic"
+        and iteration >= a.freeze_iterations
+        and (iteration - a.freeze_iterations) % a.update_every == 0
+    )
+
+
+@dataclass
+class Rollout:
+    """Per-seed sums over the episodes that ended in an iteration's rollout.
+
+    return_sum, return_sq_sum: ``[S, N]`` undiscounted returns (and squares); episodes: ``[S]``;
+    metric_sum / metric_end: env metric name -> ``[S]`` sum over all steps / over last steps.
+    """
+
+    return_sum: torch.Tensor
+    return_sq_sum: torch.Tensor
+    episodes: torch.Tensor
+    metric_sum: dict[str, torch.Tensor]
+    metric_end: dict[str, torch.Tensor]
+
+
+class Trainer:
+    """Holds a run's mutable state; :meth:`run_iteration` advances it by one iteration."""
+
+    def __init__(self, config: TrainConfig) -> None:
+        self.setup = build(config)
+        self.config = config
+        s = self.setup
+        env = s.envs[0]
+        self.S, self.N, self.E = len(config.seeds), env.n_agents, config.num_envs
+        self.buffer = ReplayBuffer(
+            self.S, config.buffer_size, self.N, s.learner.D, s.learner.A, s.device
+        )
+        dev = s.device
+        self.noise_gens = [_generator(derive_seed(x, _NOISE), dev) for x in config.seeds]
+        self.replay_gens = [_generator(derive_seed(x, _REPLAY), dev) for x in config.seeds]
+        self.episodes_started = 0  # per seed (lockstep), also the next episode id
+        self.iteration = 0
+        self.rows: list[dict[str, Any]] = []
+        self.frames = 0
+
+    # --------------------------------------------------------------------------- one iteration
+    def run_iteration(self) -> list[dict[str, Any]]:
+        """Collect one iteration's frames, run its updates, return its metrics rows."""
+        it = self.iteration
+        sigma = sigma_at(self.config, it)
+        t0 = time.perf_counter()
+        rollout = self._rollout(it, sigma)
+        rollout_s = time.perf_counter() - t0
+        self.frames += self.E * self.config.steps_per_iteration
+        t1 = time.perf_counter()
+        stats = self._updates(it)
+        update_s = time.perf_counter() - t1
+        rows = self._rows(it, sigma, rollout, stats, rollout_s, update_s)
+        self.iteration += 1
+        self.rows.extend(rows)
+        return rows
+
+    def _rollout(self, it: int, sigma: float) -> Rollout:
+        """``steps_per_iteration`` noisy steps of every seed's envs, stored in the buffer."""
+        cfg, s = self.config, self.setup
+        learner, dev = s.learner, s.device
+        S, N, E = self.S, self.N, self.E
+        obs = stack_obs(
+            [
+                env.reset(seed=derive_seed(x, _ENV, it))
+                for env, x in zip(s.envs, cfg.seeds, strict=True)
+            ],
+            learner.D,
+        )
+        episode_id = self.episodes_started + torch.arange(E, device=dev).expand(S, E).clone()
+        self.episodes_started += E
+        disc_return = torch.zeros(S, E, N, device=dev)
+        undisc_return = torch.zeros(S, E, N, device=dev)
+        discount = torch.ones(S, E, 1, device=dev)
+        ep_sum = torch.zeros(S, N, device=dev)
+        ep_sq = torch.zeros(S, N, device=dev)
+        ep_count = torch.zeros(S, device=dev)
+        metric_sum: dict[str, torch.Tensor] = {}
+        metric_end: dict[str, torch.Tensor] = {}
+        for _ in range(cfg.steps_per_iteration):
+            actions = learner.act(obs, sigma, self.noise_gens)  # [S, N, E, A]
+            results = [
+                env.step(a)
+                for env, a in zip(
+                    s.envs, split_actions(actions, s.envs[0].action_dims), strict=True
+                )
+            ]
+            next_obs = stack_obs([r[0] for r in results], learner.D)
+            final_obs = stack_obs([r[4]["final_obs"] for r in results], learner.D)
+            rewards = torch.stack([r[1] for r in results]).to(torch.float32)  # [S, E, N]
+            terminated = torch.stack([r[2] for r in results])  # [S, E]
+            ended = terminated | torch.stack([r[3] for r in results])
+            disc_return += discount * rewards
+            undisc_return += rewards
+            discount *= cfg.gamma
+            self.buffer.add(
+                obs.transpose(1, 2),
+                actions.transpose(1, 2),
+                rewards,
+                final_obs.transpose(1, 2),
+                terminated,
+                ended,
+                episode_id,
+            )
+            self.buffer.finish_episodes(ended, episode_id, disc_return)
+            endf = ended.to(torch.float32)
+            ep_sum += (undisc_return * endf.unsqueeze(-1)).sum(1)
+            ep_sq += (undisc_return.pow(2) * endf.unsqueeze(-1)).sum(1)
+            ep_count += endf.sum(1)
+            for name in results[0][4].get("metrics", {}):
+                m = torch.stack([r[4]["metrics"][name] for r in results]).to(torch.float32)
+                metric_sum[name] = metric_sum.get(name, 0.0) + m.sum(1)
+                metric_end[name] = metric_end.get(name, 0.0) + (m * endf).sum(1)
+            # Start new episodes where one ended (the env has already reset those copies).
+            new_ids = self.episodes_started + torch.cumsum(ended.long(), dim=1) - 1
+            self.episodes_started += int(ended.sum(1).max())
+            episode_id = torch.where(ended, new_ids, episode_id)
+            keep = (~ended).unsqueeze(-1).to(torch.float32)
+            disc_return *= keep
+            undisc_return *= keep
+            discount = torch.where(ended.unsqueeze(-1), torch.ones_like(discount), discount)
+            obs = next_obs
+        return Rollout(ep_sum, ep_sq, ep_count, metric_sum, metric_end)
+
+    def _updates(self, it: int) -> dict[str, torch.Tensor]:
+        cfg, learner = self.config, self.setup.learner
+        S, N = self.S, self.N
+        dev = self.setup.device
+        acc = {
+            k: torch.zeros(S, N, device=dev) for k in ("critic_loss", "actor_loss", "phi", "scale")
+        }
+        clipped = torch.zeros((), device=dev, dtype=torch.long)
+        n = 0
+        if self.buffer.size >= cfg.batch_size:
+            for _ in range(cfg.updates_per_iteration):
+                out = learner.update(self.buffer.sample(cfg.batch_size, self.replay_gens))
+                for k in acc:
+                    acc[k] += out[k]
+                clipped += out["clipped"]
+                n += 1
+        stats = {k: v / max(n, 1) for k, v in acc.items()}
+        if n == 0:
+            stats["scale"] = torch.ones(S, N, device=dev)
+        stats["clipped"] = clipped
+        stats["updates"] = torch.tensor(n)
+        if adaptive_due(cfg, it) and self.buffer.size >= cfg.batch_size:
+            learner.adapt(self.buffer.sample(cfg.batch_size, self.replay_gens))
+        return stats
+
+    def _rows(
+        self,
+        it: int,
+        sigma: float,
+        rollout: Rollout,
+        stats: dict[str, torch.Tensor],
+        rollout_s: float,
+        update_s: float,
+    ) -> list[dict[str, Any]]:
+        cfg, s = self.config, self.setup
+        names = s.agent_names
+        ep_count = rollout.episodes
+        count = ep_count.clamp(min=1).unsqueeze(-1)
+        mean = rollout.return_sum / count
+        std = (rollout.return_sq_sum / count - mean.pow(2)).clamp(min=0).sqrt()
+        steps = cfg.num_envs * cfg.steps_per_iteration
+        params = s.learner.current_params()
+        n_updates = int(stats["updates"])
+        cols: dict[str, torch.Tensor] = {}
+        for i, name in enumerate(names):
+            cols[f"reward/{name}"] = mean[:, i]
+        cols["reward/mean"] = mean.mean(-1)
+        for i, name in enumerate(names):
+            cols[f"return_std/{name}"] = std[:, i]
+        for m in rollout.metric_sum:
+            cols[f"env/{m}"] = rollout.metric_sum[m] / steps
+            cols[f"env/{m}@end"] = rollout.metric_end[m] / ep_count.clamp(min=1)
+        for key, prefix in (
+            ("phi", "phi"),
+            ("scale", "scale"),
+            ("critic_loss", "loss/critic"),
+            ("actor_loss", "loss/actor"),
+        ):
+            for i, name in enumerate(names):
+                cols[f"{prefix}/{name}"] = stats[key][:, i]
+        for i, (name, risk) in enumerate(zip(names, s.risks, strict=True)):
+            if risk.is_cpt:
+                for p in ("alpha", "beta", "lam", "gamma", "delta"):
+                    cols[f"cpt/{name}/{p}"] = getattr(params, p)[:, i, 0]
+        host = {k: v.detach().to("cpu", torch.float64) for k, v in cols.items()}
+        rows = []
+        for j, seed in enumerate(cfg.seeds):
+            row: dict[str, Any] = {
+                "iteration": it,
+                "seed": seed,
+                "frames": self.frames,
+                "episodes": int(ep_count[j]),
+                "sigma": round(sigma, 10),
+            }
+            row.update({k: float(v[j]) for k, v in host.items()})
+            row["clip_count"] = int(stats["clipped"])
+            row["env_steps_per_s"] = self.S * steps / max(rollout_s, 1e-9)
+            row["updates_per_s"] = n_updates / max(update_s, 1e-9) if n_updates else 0.0
+            row["wall_s"] = rollout_s + update_s
+            rows.append(row)
+        for row in rows:
+            for k, v in row.items():
+                if isinstance(v, float) and not math.isfinite(v):
+                    raise TrainingError(
+                        f"{k} became {v} at iteration {it} (seed {row['seed']}); "
+                        "lower the learning rates or nu, or set grad_clip"
+                    )
+        return rows
+
+    # --------------------------------------------------------------------------- state
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "iteration": self.iteration,
+            "frames": self.frames,
+            "episodes_started": self.episodes_started,
+            "learner": self.setup.learner.state_dict(),
+            "buffer": self.buffer.state_dict(),
+            "noise_gens": [g.get_state() for g in self.noise_gens],
+            "replay_gens": [g.get_state() for g in self.replay_gens],
+            "rows": self.rows,
+            "config": self.config.to_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.iteration = int(state["iteration"])
+        self.frames = int(state["frames"])
+        self.episodes_started = int(state["episodes_started"])
+        self.setup.learner.load_state_dict(state["learner"])
+        self.buffer.load_state_dict(state["buffer"])
+        for g, st in zip(self.noise_gens, state["noise_gens"], strict=True):
+            g.set_state(st)
+        for g, st in zip(self.replay_gens, state["replay_gens"], strict=True):
+            g.set_state(st)
+        self.rows = list(state["rows"])
+
+
+def save_policy(trainer: Trainer, path: Path) -> None:
+    """Actors only (small): what evaluation needs."""
+    atomic_torch_save(
+        path,
+        {
+            "iteration": trainer.iteration,
+            "actor": trainer.setup.learner.actor.state_dict(),
+            "config": trainer.config.to_dict(),
+        },
+    )
+
+
+def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bool = True) -> Path:
+    """Train ``config`` into ``out_dir`` (see the module docstring); returns ``out_dir``.
+
+    Writes ``config.yaml``, ``agents.json``, ``metrics.csv`` (rewritten atomically every
+    iteration), ``checkpoints/last.pt`` (every ``checkpoint_every`` iterations and at the end),
+    ``checkpoints/policy_iter_XXXXX.pt`` and, when done, ``finished.json``.
+    """
+    out_dir = Path(out_dir)
+    ckpt = out_dir / CHECKPOINT
+    if (out_dir / FINISHED).exists() and resume:
+        from cptmarl.training.config import load_config
+
+        if load_config(out_dir / "config.yaml") != config:
+            raise UserError(
+                f"{str(out_dir)!r} is a finished run with other settings (see its "
+                "config.yaml); train into another --out"
+            )
+        return out_dir
+    if not resume and out_dir.exists() and any(out_dir.iterdir()):
+        raise UserError(
+            f"run directory {str(out_dir)!r} is not empty; pass --resume to continue "
+            "it or choose another --out"
+        )
+    trainer = Trainer(config)
+    if resume and ckpt.exists():
+        state = torch.load(ckpt, map_location=trainer.setup.device, weights_only=False)
+        if state["config"] != config.to_dict():
+            raise UserError(
+                f"{str(ckpt)!r} was written with a different config; resume with "
+                "the same settings (see its config.yaml)"
+            )
+        trainer.load_state_dict(state)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dump_config(config, out_dir / "config.yaml")
+    atomic_write_json(
+        out_dir / "agents.json", describe(trainer.setup.risks, trainer.setup.agent_names)
+    )
+    writer = _tensorboard(out_dir) if config.tensorboard else None
+    bar = _progress(config, trainer.iteration, progress)
+    last_saved = trainer.iteration
+    try:
+        while trainer.iteration < config.iterations:
+            rows = trainer.run_iteration()
+            atomic_write_csv(out_dir / "metrics.csv", list(trainer.rows[0]), trainer.rows)
+            if writer is not None:
+                for key, value in rows[0].items():
+                    if isinstance(value, int | float) and key not in ("iteration", "seed"):
+                        writer.add_scalar(key, value, rows[0]["iteration"])
+            done = trainer.iteration
+            if done % config.checkpoint_every == 0 or done == config.iterations:
+                atomic_torch_save(ckpt, trainer.state_dict())
+                save_policy(trainer, out_dir / f"checkpoints/policy_iter_{done:05d}.pt")
+                last_saved = done
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(reward=f"{sum(r['reward/mean'] for r in rows) / len(rows):.3g}")
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+        raise KeyboardInterrupt(
+            f"stopped in iteration {trainer.iteration}; the last checkpoint is at iteration "
+            f"{last_saved}; continue with --resume"
+        ) from None
+    finally:
+        if writer is not None:
+            writer.close()
+    if bar is not None:
+        bar.close()
+    if config.iterations == 0:
+        atomic_torch_save(ckpt, trainer.state_dict())
+        save_policy(trainer, out_dir / "checkpoints/policy_iter_00000.pt")
+    atomic_write_json(
+        out_dir / FINISHED,
+        {
+            "iterations": trainer.iteration,
+            "frames_per_seed": trainer.frames,
+            "seeds": list(config.seeds),
+        },
+    )
+    return out_dir
+
+
+def _progress(config: TrainConfig, start: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(
+        total=config.iterations,
+        initial=start,
+        desc=f"{config.env}/{config.variant}",
+        unit="it",
+        dynamic_ncols=True,
+    )
+
+
+def _tensorboard(out_dir: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        raise UserError(
+            "tensorboard is not installed: pip install 'cptmarl[tensorboard]'"
+        ) from None
+    return SummaryWriter(str(out_dir / "tensorboard"))
