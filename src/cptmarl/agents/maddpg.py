@@ -12,11 +12,17 @@ Shapes: ``S`` seeds, ``N`` agents, ``G = S * N`` stacked networks, ``B`` batch r
 observations are zero-padded to a common width ``D`` for the actors (a zero input contributes
 nothing, so a padded actor computes exactly what an unpadded one would); the critics see the
 concatenation of the agents' true observations and actions.
+
+Fixed-policy agents (``fixed``: agent index -> policy) act by their rule in rollouts and in the
+critics' next-action targets; their networks exist (stacking needs them) but their losses are
+masked out, so they never change. The fifth variant, ``distributional``, lives in
+:mod:`cptmarl.agents.distributional`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -26,7 +32,11 @@ from cptmarl.agents.networks import StackedMLP, groupwise_clip_grad_norm_, polya
 from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
 
-VARIANTS = ("maddpg", "cpt", "observability", "dynamic")
+VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
+CRITIC_INPUTS = ("own", "central")
+
+#: A fixed policy: padded observations ``[..., D]`` -> padded actions ``[..., A]`` in [-1, 1].
+FixedPolicy = Callable[[torch.Tensor], torch.Tensor]
 
 
 @dataclass(frozen=True)
@@ -49,10 +59,28 @@ class LearnerSpec:
     adaptive_kappa: float = 1e-3
     adaptive_rho: float = 1e-3
     adaptive_lr: float = 1.0
+    #: distributional variant: atoms of each quantile critic, their Huber threshold, and what
+    #: the critic sees ("own": the agent's observation and action; "central": all of them).
+    n_quantiles: int = 64
+    huber_kappa: float = 1.0
+    critic_input: str = "own"
 
     @property
     def n_agents(self) -> int:
         return len(self.obs_dims)
+
+
+@contextmanager
+def frozen(net: StackedMLP) -> Iterator[None]:
+    """Inside the block ``net``'s weights take no gradient (inputs still do)."""
+    params = list(net.parameters())
+    for p in params:
+        p.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for p in params:
+            p.requires_grad_(True)
 
 
 def _joint_index(dims: Sequence[int], padded: int, device) -> torch.Tensor | None:
@@ -70,7 +98,14 @@ class CPTMADDPG:
         spec: sizes and hyperparameters.
         profiles: stacked risk profiles (see :mod:`cptmarl.agents.risk`).
         generators: one CPU generator per seed for weight initialisation.
+        fixed: agent index -> fixed policy, for agents that follow a rule and never learn.
     """
+
+    variants = ("maddpg", "cpt", "observability", "dynamic")
+
+    def _critic_shape(self) -> tuple[int, int]:
+        """Input and output width of each critic: Q_i(x, a_1..a_N), one number."""
+        return sum(self.spec.obs_dims) + sum(self.spec.action_dims), 1
 
     def __init__(
         self,
@@ -78,22 +113,34 @@ class CPTMADDPG:
         profiles: RiskProfiles,
         generators: Sequence[torch.Generator],
         device: torch.device | str = "cpu",
+        fixed: Mapping[int, FixedPolicy] | None = None,
     ) -> None:
-        if spec.variant not in VARIANTS:
-            raise ValueError(f"unknown variant {spec.variant!r}; choose one of {VARIANTS}")
+        if spec.variant not in self.variants:
+            raise ValueError(f"unknown variant {spec.variant!r}; choose one of {self.variants}")
         self.spec, self.profiles, self.device = spec, profiles, torch.device(device)
         S, N = spec.n_seeds, spec.n_agents
         self.S, self.N, self.G = S, N, S * N
         self.D, self.A = max(spec.obs_dims), max(spec.action_dims)
         self.obs_index = _joint_index(spec.obs_dims, self.D, self.device)
         self.act_index = _joint_index(spec.action_dims, self.A, self.device)
-        critic_in = sum(spec.obs_dims) + sum(spec.action_dims)
+        self.fixed = dict(fixed or {})
+        if any(not 0 <= i < N for i in self.fixed):
+            raise ValueError(f"fixed-policy agents {sorted(self.fixed)} outside 0..{N - 1}")
+        # [S, N] float: 1 for agents that learn (losses of fixed agents are masked out).
+        learns = torch.ones(S, N, device=self.device)
+        learns[:, list(self.fixed)] = 0.0
+        self.learns = learns if self.fixed else None
+        critic_in, critic_out = self._critic_shape()
         # Initialise per seed: the actors of all agents, then their critics, from that seed's
         # generator, so a seed's start does not depend on the seeds stacked beside it.
         self.actor = StackedMLP(self.G, self.D, spec.hidden, self.A, True, generators, device)
-        self.critic = StackedMLP(self.G, critic_in, spec.hidden, 1, False, generators, device)
+        self.critic = StackedMLP(
+            self.G, critic_in, spec.hidden, critic_out, False, generators, device
+        )
         self.target_actor = StackedMLP(self.G, self.D, spec.hidden, self.A, True, None, device)
-        self.target_critic = StackedMLP(self.G, critic_in, spec.hidden, 1, False, None, device)
+        self.target_critic = StackedMLP(
+            self.G, critic_in, spec.hidden, critic_out, False, None, device
+        )
         self.target_actor.load_state_dict(self.actor.state_dict())
         self.target_critic.load_state_dict(self.critic.state_dict())
         for p in (*self.target_actor.parameters(), *self.target_critic.parameters()):
@@ -126,7 +173,28 @@ class CPTMADDPG:
                 [torch.randn(N, E, self.A, generator=g, device=self.device) for g in generators]
             )
             a = (a + sigma * noise).clamp(-1.0, 1.0)
-        return a * self.action_mask.view(1, N, 1, self.A)
+        return self._with_fixed(a * self.action_mask.view(1, N, 1, self.A), obs)
+
+    def _with_fixed(self, actions: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """Replace fixed agents' actions: actions ``[S, N, E, A]``, obs ``[S, N, E, D]``."""
+        if not self.fixed:
+            return actions
+        actions = actions.clone()
+        for i, policy in self.fixed.items():
+            actions[:, i] = policy(obs[:, i]).to(actions.dtype)
+        return actions
+
+    def _policy(self, actor: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
+        """Noise-free actions ``[S, N, B, A]`` of ``actor`` (fixed agents: their rule) for
+        padded per-agent observations ``[S, N, B, D]``."""
+        S, N, B, _ = obs.shape
+        a = actor(obs.reshape(self.G, B, self.D)).view(S, N, B, self.A)
+        a = a * self.action_mask.view(1, N, 1, self.A)
+        return self._with_fixed(a, obs)
+
+    def _masked(self, loss: torch.Tensor) -> torch.Tensor:
+        """``[S, N]`` per-agent losses with fixed agents' entries zeroed (no gradient)."""
+        return loss if self.learns is None else loss * self.learns
 
     # ----------------------------------------------------------------------------- learning
     def _joint(self, per_agent: torch.Tensor, index: torch.Tensor | None) -> torch.Tensor:
@@ -143,17 +211,14 @@ class CPTMADDPG:
             a_joint = a_joint.unsqueeze(1).expand(S, N, *a_joint.shape[1:])
         inp = torch.cat([x, a_joint], dim=-1)
         B = inp.shape[2]
-        return critic(inp.reshape(self.G, B, -1)).view(S, N, B)
+        return critic(inp.reshape(self.G, B, -1)).view(S, N, B, -1).squeeze(-1)
 
     @torch.no_grad()
     def _next_values(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Rewards ``[S, N, B]``, not-terminated ``[S, 1, B]`` and ``Q'_i(x', mu'(o'))``
         ``[S, N, B]`` from the target networks."""
-        S, N, G = self.S, self.N, self.G
-        B = batch.obs.shape[1]
-        next_obs_g = batch.next_obs.transpose(1, 2).reshape(G, B, self.D)
-        a_next = self.target_actor(next_obs_g).view(S, N, B, self.A).transpose(1, 2)
-        a_next = self._joint(a_next * self.action_mask, self.act_index)
+        a_next = self._policy(self.target_actor, batch.next_obs.transpose(1, 2)).transpose(1, 2)
+        a_next = self._joint(a_next, self.act_index)
         x_next = self._joint(batch.next_obs, self.obs_index)
         q_next = self._critic_values(self.target_critic, x_next, a_next)
         rewards = batch.rewards.transpose(1, 2)
@@ -188,12 +253,8 @@ class CPTMADDPG:
             else:
                 target = rewards + spec.gamma * not_done * q_next
         q = self._critic_values(self.critic, x, self._joint(batch.actions, self.act_index))
-        critic_loss = (q - target).pow(2).mean(-1)  # [S, N]
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.sum().backward()
-        if spec.grad_clip is not None:
-            groupwise_clip_grad_norm_(self.critic, spec.grad_clip)
-        self.critic_opt.step()
+        critic_loss = self._masked((q - target).pow(2).mean(-1))  # [S, N]
+        self._optimise(self.critic_opt, self.critic, critic_loss)
 
         # Actor: agent i's own action replaced by mu_i(o_i), the others' taken from the batch.
         if spec.variant == "maddpg":
@@ -210,20 +271,11 @@ class CPTMADDPG:
         scale, clipped = actor_scale(phi, spec.nu, spec.exp_clip)
         mu = self.actor(obs_g).view(S, N, B, self.A).transpose(1, 2) * self.action_mask
         mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
-        for p in self.critic.parameters():  # no critic weight gradients from the actor loss
-            p.requires_grad_(False)
-        q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
-        for p in self.critic.parameters():
-            p.requires_grad_(True)
-        actor_loss = -(scale * q_pi.mean(-1))  # [S, N]
-        self.actor_opt.zero_grad(set_to_none=True)
-        actor_loss.sum().backward()
-        if spec.grad_clip is not None:
-            groupwise_clip_grad_norm_(self.actor, spec.grad_clip)
-        self.actor_opt.step()
-
-        polyak_update(self.target_actor, self.actor, spec.tau)
-        polyak_update(self.target_critic, self.critic, spec.tau)
+        with frozen(self.critic):  # no critic weight gradients from the actor loss
+            q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
+        actor_loss = self._masked(-(scale * q_pi.mean(-1)))  # [S, N]
+        self._optimise(self.actor_opt, self.actor, actor_loss)
+        self._track_targets()
         return {
             "critic_loss": critic_loss.detach(),
             "actor_loss": actor_loss.detach(),
@@ -231,6 +283,18 @@ class CPTMADDPG:
             "scale": scale,
             "clipped": clipped,
         }
+
+    def _optimise(self, opt: torch.optim.Optimizer, net: StackedMLP, loss: torch.Tensor) -> None:
+        """One step of ``opt`` on the sum of the per-network losses ``loss`` ``[S, N]``."""
+        opt.zero_grad(set_to_none=True)
+        loss.sum().backward()
+        if self.spec.grad_clip is not None:
+            groupwise_clip_grad_norm_(net, self.spec.grad_clip)
+        opt.step()
+
+    def _track_targets(self) -> None:
+        polyak_update(self.target_actor, self.actor, self.spec.tau)
+        polyak_update(self.target_critic, self.critic, self.spec.tau)
 
     def adapt(self, batch: Batch) -> dict[str, torch.Tensor]:
         """One SGD step of the adaptive parameters on the secondary loss (dynamic variant)."""

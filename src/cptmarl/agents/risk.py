@@ -10,6 +10,7 @@ would still change them (Phi), so that a neutral agent is exactly a MADDPG agent
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -124,15 +125,25 @@ def cpt_target(
 
 @dataclass(frozen=True)
 class AgentRisk:
-    """One agent's risk attitude: CPT parameters, or None for a risk-neutral agent."""
+    """One agent's risk attitude: CPT parameters, or None for a risk-neutral agent.
+
+    ``policy`` is set for a fixed-policy agent (it follows that rule and never learns; its
+    ``params`` are None): the config entry, e.g. ``"bne"``, ``{"linear": 0.5}`` or
+    ``{"checkpoint": RUN_DIR, "agent": NAME}``.
+    """
 
     params: CPTParams | None = None
     w_plus_const: float = 1.0
     w_minus_const: float = 1.0
+    policy: Any = None
 
     @property
     def is_cpt(self) -> bool:
         return self.params is not None
+
+    @property
+    def is_fixed(self) -> bool:
+        return self.policy is not None
 
 
 def build_profiles(

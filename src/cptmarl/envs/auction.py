@@ -33,6 +33,7 @@ from cptmarl.envs._util import (
     require_int,
 )
 from cptmarl.envs.base import Obs, StepResult, check_actions
+from cptmarl.errors import UserError
 
 AUCTION_MODES = ("competitive", "cooperative")
 
@@ -120,6 +121,36 @@ class FirstPriceAuctionEnv:
         self.mode = self.config.mode
         self.generator, self.seed = make_generator(seed)
         self.values = self._draw_values()
+
+    # -- fixed policies -----------------------------------------------------------------------
+    #: Rules a bidder can follow instead of learning (``agents: [{policy: bne}, ...]``).
+    FIXED_POLICIES = ("bne", "linear")
+
+    def fixed_policy(self, agent: int, spec: Any):
+        """Bidder ``agent``'s rule: ``"bne"`` bids the risk-neutral Bayes-Nash ``(N-1) v / N``,
+        ``{"linear": SLOPE}`` bids ``SLOPE * v`` (clipped to [0, v_max]).
+
+        Returns a function of the bidder's observations ``[..., 1]`` (v / v_max) to its actions
+        ``[..., 1]``.
+        """
+        name, arg = (spec, None) if isinstance(spec, str) else next(iter(dict(spec).items()))
+        where = f"{self.agent_names[agent]}: policy {spec!r}"
+        if name == "bne" and arg is None:
+            slope = (self.n_agents - 1) / self.n_agents
+        elif name == "linear":
+            if isinstance(arg, bool) or not isinstance(arg, int | float) or not arg >= 0:
+                raise UserError(f"{where}: linear needs a slope >= 0, e.g. {{linear: 0.5}}")
+            slope = float(arg)
+        else:
+            raise UserError(
+                f"{where} is unknown; the auction's fixed policies are bne and {{linear: SLOPE}}"
+            )
+        v_max = self.v_max
+
+        def bid(obs: torch.Tensor) -> torch.Tensor:
+            return bid_to_action((slope * v_max * obs[..., :1]).clamp(0.0, v_max), v_max)
+
+        return bid
 
     # -- randomness ---------------------------------------------------------------------------
     def _draw(self) -> torch.Tensor:

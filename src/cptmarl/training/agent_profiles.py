@@ -15,11 +15,14 @@ _CONST_KEYS = ("w_plus_const", "w_minus_const")
 
 
 def parse_agent(entry: Any, where: str) -> AgentRisk:
-    """One profile: ``"neutral"``/None, a CPT preset name, or a mapping of CPT parameters."""
+    """One profile: ``"neutral"``/None, a CPT preset name, a mapping of CPT parameters, or
+    ``{policy: ...}`` for a fixed-policy agent (see :func:`parse_policy`)."""
     from cptmarl.cpt import PRESETS, CPTParams
 
     if entry is None or entry == "neutral":
         return AgentRisk(None)
+    if isinstance(entry, Mapping) and "policy" in entry:
+        return AgentRisk(None, policy=parse_policy(entry, where))
     if isinstance(entry, str):
         if entry not in PRESETS:
             raise UserError(
@@ -49,6 +52,39 @@ def parse_agent(entry: Any, where: str) -> AgentRisk:
         if not v > 0:
             raise UserError(f"{where}: {k} must be > 0, got {v}")
     return AgentRisk(params, **consts)
+
+
+#: Fixed policies that any env supports; envs add their own (``env.fixed_policy``).
+CHECKPOINT_POLICY_KEYS = ("checkpoint", "agent", "seed")
+
+
+def parse_policy(entry: Mapping[str, Any], where: str) -> Any:
+    """Check the shape of a ``{policy: ...}`` entry; returns the policy spec.
+
+    The spec is a name (``"bne"``), a one-key mapping (``{"linear": 0.5}``) or a checkpoint
+    reference ``{"checkpoint": RUN_DIR, "agent": NAME, "seed": SEED}`` (seed optional: the run's
+    first). Whether the env knows a named policy is checked when the env is built.
+    """
+    extra = set(entry) - {"policy"}
+    if extra:
+        raise UserError(f"{where}: a fixed-policy agent takes only 'policy', got {sorted(extra)}")
+    spec = entry["policy"]
+    if isinstance(spec, str) and spec:
+        return spec
+    if isinstance(spec, Mapping) and "checkpoint" in spec:
+        unknown = set(spec) - set(CHECKPOINT_POLICY_KEYS)
+        if unknown or "agent" not in spec:
+            raise UserError(
+                f"{where}: a checkpoint policy is {{checkpoint: RUN_DIR, agent: NAME}} "
+                f"(optional seed), got {dict(spec)!r}"
+            )
+        return dict(spec)
+    if isinstance(spec, Mapping) and len(spec) == 1 and isinstance(next(iter(spec)), str):
+        return dict(spec)
+    raise UserError(
+        f"{where}: policy must be a name (e.g. bne), a one-key mapping (e.g. {{linear: 0.5}}) "
+        f"or {{checkpoint: RUN_DIR, agent: NAME}}, got {spec!r}"
+    )
 
 
 def parse_agents(spec: Any, agent_names: list[str]) -> list[AgentRisk]:
@@ -84,15 +120,23 @@ def parse_visibility(spec: Any, n_agents: int) -> torch.Tensor:
     return vis
 
 
-def describe(risks: list[AgentRisk], agent_names: list[str]) -> list[dict[str, Any]]:
-    """The ``agents.json`` records: name, "cpt"/"neutral", parameters."""
+def describe(
+    risks: list[AgentRisk], agent_names: list[str], obs_dims: list[int], action_dims: list[int]
+) -> list[dict[str, Any]]:
+    """The ``agents.json`` records: name, "cpt"/"neutral"/"fixed", parameters or policy, and
+    the agent's observation and action sizes."""
     out = []
-    for name, r in zip(agent_names, risks, strict=True):
+    for name, r, o, a in zip(agent_names, risks, obs_dims, action_dims, strict=True):
+        sizes = {"obs_dim": int(o), "action_dim": int(a)}
         params = None
         if r.params is not None:
             params = {k: _plain(getattr(r.params, k)) for k in _CPT_KEYS}
             params.update(w_plus_const=r.w_plus_const, w_minus_const=r.w_minus_const)
-        out.append({"name": name, "risk": "cpt" if r.is_cpt else "neutral", "params": params})
+        if r.is_fixed:
+            out.append({"name": name, "risk": "fixed", "params": None, "policy": r.policy, **sizes})
+            continue
+        risk = "cpt" if r.is_cpt else "neutral"
+        out.append({"name": name, "risk": risk, "params": params, **sizes})
     return out
 
 

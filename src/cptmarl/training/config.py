@@ -19,7 +19,8 @@ import yaml
 from cptmarl.errors import UserError
 
 ENVS = ("auction", "tag", "spread")
-VARIANTS = ("maddpg", "cpt", "observability", "dynamic")
+VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
+CRITIC_INPUTS = ("own", "central")
 #: Keys a preset may carry that describe it rather than configure training.
 PRESET_META_KEYS = ("name", "description", "paper_ref", "provenance", "base", "experiment")
 
@@ -64,6 +65,11 @@ class TrainConfig:
     exp_clip: float = 10.0
     grad_clip: float | None = None
     adaptive: AdaptiveConfig = field(default_factory=AdaptiveConfig)
+    #: distributional variant: atoms per quantile critic, Huber threshold (return units), and
+    #: the critic's input ("own": the agent's observation and action; "central": everyone's).
+    n_quantiles: int = 64
+    huber_kappa: float = 1.0
+    critic_input: str = "own"
     seeds: tuple[int, ...] = (0,)
     device: str = "cpu"
     threads: int = 1
@@ -185,6 +191,20 @@ def validate(c: TrainConfig) -> None:
             isinstance(value, int) and not isinstance(value, bool) and value >= minimum,
             f"{name} must be an integer >= {minimum}, got {value!r}",
         )
+    _check(
+        isinstance(c.n_quantiles, int)
+        and not isinstance(c.n_quantiles, bool)
+        and c.n_quantiles >= 2,
+        f"n_quantiles must be an integer >= 2, got {c.n_quantiles!r}",
+    )
+    _check(
+        _is_real(c.huber_kappa) and c.huber_kappa > 0,
+        f"huber_kappa must be a number > 0, got {c.huber_kappa!r}",
+    )
+    _check(
+        c.critic_input in CRITIC_INPUTS,
+        f"critic_input must be one of {', '.join(CRITIC_INPUTS)}, got {c.critic_input!r}",
+    )
     _check(
         c.buffer_size >= max(c.num_envs, c.batch_size),
         f"buffer_size ({c.buffer_size}) must be at least num_envs ({c.num_envs}) and "

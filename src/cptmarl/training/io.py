@@ -51,3 +51,27 @@ def atomic_torch_save(path: Path, obj: Any) -> None:
     import torch
 
     _atomic_write(path, lambda f: torch.save(obj, f))
+
+
+def load_checkpoint(path: Path, device: Any = "cpu") -> dict[str, Any]:
+    """Load a checkpoint written by :func:`atomic_torch_save`, tensors only (no code runs).
+
+    A missing, truncated or foreign file is a one-line UserError naming it.
+    """
+    import pickle
+
+    import torch
+
+    from cptmarl.errors import UserError
+
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"checkpoint {str(path)!r} does not exist")
+    try:
+        return torch.load(path, map_location=device, weights_only=True)
+    except (RuntimeError, EOFError, pickle.UnpicklingError, ValueError, OSError) as exc:
+        first = (str(exc).splitlines() or ["unreadable"])[0][:200]
+        raise UserError(
+            f"checkpoint {str(path)!r} is damaged or not a cptmarl checkpoint ({first}); "
+            "retrain, or delete it to resume from an earlier one"
+        ) from None

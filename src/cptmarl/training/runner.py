@@ -22,6 +22,7 @@ from typing import Any
 
 import torch
 
+from cptmarl.agents.distributional import DistributionalCPTMADDPG
 from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec
 from cptmarl.agents.replay import ReplayBuffer
 from cptmarl.agents.risk import build_profiles
@@ -29,6 +30,7 @@ from cptmarl.envs import make_env
 from cptmarl.errors import TrainingError, UserError
 from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
 from cptmarl.training.config import TrainConfig, dump_config
+from cptmarl.training.fixed_policies import resolve_fixed_policies
 from cptmarl.training.io import (
     atomic_torch_save,
     atomic_write_csv,
@@ -81,6 +83,7 @@ def build(config: TrainConfig) -> Setup:
         profiles = build_profiles(risks, len(config.seeds), visibility, device)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    fixed = resolve_fixed_policies(risks, env, max(env.obs_dims), max(env.action_dims), device)
     spec = LearnerSpec(
         n_seeds=len(config.seeds),
         obs_dims=tuple(env.obs_dims),
@@ -98,9 +101,13 @@ def build(config: TrainConfig) -> Setup:
         adaptive_kappa=config.adaptive.kappa,
         adaptive_rho=config.adaptive.rho,
         adaptive_lr=config.adaptive.lr,
+        n_quantiles=config.n_quantiles,
+        huber_kappa=config.huber_kappa,
+        critic_input=config.critic_input,
     )
     init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
-    learner = CPTMADDPG(spec, profiles, init_gens, device)
+    learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG
+    learner = learner_cls(spec, profiles, init_gens, device, fixed)
     return Setup(config, device, envs, learner, names, risks)
 
 
@@ -318,7 +325,8 @@ class Trainer:
             ("actor_loss", "loss/actor"),
         ):
             for i, name in enumerate(names):
-                cols[f"{prefix}/{name}"] = stats[key][:, i]
+                if not s.risks[i].is_fixed:  # fixed agents have reward columns only
+                    cols[f"{prefix}/{name}"] = stats[key][:, i]
         for i, (name, risk) in enumerate(zip(names, s.risks, strict=True)):
             if risk.is_cpt:
                 for p in ("alpha", "beta", "lam", "gamma", "delta"):
@@ -421,8 +429,10 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
         trainer.load_state_dict(state)
     out_dir.mkdir(parents=True, exist_ok=True)
     dump_config(config, out_dir / "config.yaml")
+    env0 = trainer.setup.envs[0]
     atomic_write_json(
-        out_dir / "agents.json", describe(trainer.setup.risks, trainer.setup.agent_names)
+        out_dir / "agents.json",
+        describe(trainer.setup.risks, trainer.setup.agent_names, env0.obs_dims, env0.action_dims),
     )
     writer = _tensorboard(out_dir) if config.tensorboard else None
     bar = _progress(config, trainer.iteration, progress)

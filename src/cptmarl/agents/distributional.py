@@ -1,0 +1,189 @@
+"""Distributional CPT-MADDPG: quantile critics, and actors that ascend the CPT value of the
+return distribution their critic predicts.
+
+Why: the paper's ``exp(nu * Phi)`` is one scalar per batch that rescales the actor step, and
+Adam cancels most of it, so CPT agents learn what neutral ones do. Here each agent ``i`` has a
+quantile critic ``Z_i(o, a)`` with ``M`` atoms at the levels ``tau_k = (2k - 1) / (2M)`` (QR-DQN),
+trained by quantile-Huber regression on ``r_i + gamma (1 - terminated) Z'_i(o', mu'(o'))`` from
+target networks. A CPT agent's actor maximises the CPT value of the ``M`` equally likely atoms —
+``cpt_estimate`` over them, i.e. ``u`` applied to the atoms and rank-dependent decision weights
+``w(k/M) - w((k-1)/M)`` applied to the quantile levels; a neutral agent maximises their mean.
+
+What the critic sees decides which risk is left for CPT to weigh. ``critic_input="own"`` (the
+default) conditions on the agent's own observation and action, so the randomness of the others'
+private information and actions stays inside ``Z_i``. ``"central"`` conditions on every
+observation and action (MADDPG's critic): in a one-shot auction that makes each outcome certain,
+and CPT has nothing to weigh (see docs/learner.md).
+
+Shapes: ``S`` seeds, ``N`` agents, ``B`` batch rows, ``M`` atoms.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from cptmarl.agents.maddpg import CPTMADDPG, frozen
+from cptmarl.agents.replay import Batch
+from cptmarl.cpt import CPTParams, cpt_estimate
+
+
+def quantile_levels(n_quantiles: int, device: torch.device | str = "cpu") -> torch.Tensor:
+    """Midpoint quantile levels ``tau_k = (2k - 1) / (2M)``, ``k = 1..M``; shape ``[M]``."""
+    k = torch.arange(n_quantiles, dtype=torch.float32, device=device)
+    return (2.0 * k + 1.0) / (2.0 * n_quantiles)
+
+
+def quantile_huber_loss(
+    pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float = 1.0
+) -> torch.Tensor:
+    """Quantile-Huber loss of predicted atoms against target atoms (QR-DQN, Dabney et al. 2018).
+
+    Args:
+        pred: ``[..., M]`` predicted atoms, atom ``k`` estimating the ``taus[k]`` quantile.
+        target: ``[..., M']`` target atoms (equally likely samples of the target distribution);
+            no gradient flows into them.
+        taus: ``[M]`` quantile levels of ``pred``.
+        kappa: Huber threshold (> 0), in return units.
+
+    Returns: ``[...]``: per row, the sum over predicted atoms of the mean over target atoms of
+    ``|tau - 1{u < 0}| * huber_kappa(u) / kappa`` with ``u = target - pred``. Differentiable in
+    ``pred``.
+    """
+    return _QuantileHuber.apply(pred, target.detach(), taus, float(kappa))
+
+
+class _QuantileHuber(torch.autograd.Function):
+    """The loss and its gradient in ``O(M log M')`` per row instead of ``O(M M')``.
+
+    With the targets sorted, the target atoms split, for each prediction ``p``, into four runs:
+    ``t < p - kappa`` (linear Huber, weight ``1 - tau``), ``p - kappa <= t < p`` (quadratic,
+    ``1 - tau``), ``p <= t <= p + kappa`` (quadratic, ``tau``) and ``t > p + kappa`` (linear,
+    ``tau``). Each run's loss and slope are affine in its count and in the sums of ``t`` and
+    ``t^2``, which prefix sums give after three ``searchsorted``. Sums are taken in float64 so
+    that differences of prefix sums keep float32 accuracy. The gradient is closed-form:
+    ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) / kappa``.
+    """
+
+    @staticmethod
+    def forward(ctx, pred, target, taus, kappa):  # type: ignore[override]
+        t = target.sort(-1).values.contiguous()
+        m_t = t.shape[-1]
+        t64, p = t.double(), pred.double()
+        zero = torch.zeros((*t.shape[:-1], 1), dtype=torch.float64, device=t.device)
+        c1 = torch.cat([zero, t64.cumsum(-1)], dim=-1)  # [..., M'+1] prefix sums of t
+        c2 = torch.cat([zero, t64.square().cumsum(-1)], dim=-1)  # ... and of t^2
+        pc = pred.contiguous()
+        i_lo = torch.searchsorted(t, pc - kappa)  # count of t < p - kappa
+        i_mid = torch.searchsorted(t, pc)  # count of t < p  (u < 0)
+        i_hi = torch.searchsorted(t, pc + kappa, right=True)  # count of t <= p + kappa
+
+        def run(c, lo, hi):
+            return c.gather(-1, hi) - c.gather(-1, lo)
+
+        n_a, n_b = i_lo.double(), (i_mid - i_lo).double()
+        n_c, n_d = (i_hi - i_mid).double(), (m_t - i_hi).double()
+        s1_a = c1.gather(-1, i_lo)
+        s1_b, s2_b = run(c1, i_lo, i_mid), run(c2, i_lo, i_mid)
+        s1_c, s2_c = run(c1, i_mid, i_hi), run(c2, i_mid, i_hi)
+        s1_d = c1[..., -1:] - c1.gather(-1, i_hi)
+        tau = taus.double()
+        below, above = 1.0 - tau, tau
+        slope = below * (-kappa * n_a + s1_b - n_b * p) + above * (s1_c - n_c * p + kappa * n_d)
+        huber_a = kappa * (n_a * (p - 0.5 * kappa) - s1_a)
+        huber_b = 0.5 * (s2_b - 2.0 * p * s1_b + n_b * p.square())
+        huber_c = 0.5 * (s2_c - 2.0 * p * s1_c + n_c * p.square())
+        huber_d = kappa * (s1_d - n_d * (p + 0.5 * kappa))
+        loss = (below * (huber_a + huber_b) + above * (huber_c + huber_d)).sum(-1)
+        ctx.save_for_backward((slope / m_t).to(pred.dtype))  # mean_j w_kj clamp(u_kj)
+        ctx.kappa = kappa
+        return (loss / (m_t * kappa)).to(pred.dtype)
+
+    @staticmethod
+    def backward(ctx, grad_loss):  # type: ignore[override]
+        (factor,) = ctx.saved_tensors
+        return -grad_loss.unsqueeze(-1) * factor / ctx.kappa, None, None, None
+
+
+def atoms_value(atoms: torch.Tensor, params: CPTParams, is_cpt: torch.Tensor) -> torch.Tensor:
+    """Each agent's objective of its predicted return distribution.
+
+    Args:
+        atoms: ``[S, N, B, M]`` equally likely atoms of each agent's return.
+        params: stacked CPT parameters with tensor fields ``[S, N, 1]``.
+        is_cpt: ``[S, N]`` bool; CPT agents get the CPT value, the others the mean.
+
+    Returns: ``[S, N, B]``.
+    """
+    # Rows first, so that the [S, N, 1] parameters broadcast against [B, S, N, M] unchanged.
+    cpt = cpt_estimate(atoms.permute(2, 0, 1, 3), params, dim=-1, check_finite=False)
+    return torch.where(is_cpt.unsqueeze(-1), cpt.permute(1, 2, 0), atoms.mean(-1))
+
+
+class DistributionalCPTMADDPG(CPTMADDPG):
+    """The ``distributional`` variant; same interface as :class:`CPTMADDPG` (``act``,
+    ``update``, ``state_dict``), with quantile critics of ``spec.n_quantiles`` atoms."""
+
+    variants = ("distributional",)
+
+    def _critic_shape(self) -> tuple[int, int]:
+        spec = self.spec
+        if spec.critic_input == "own":
+            width = self.D + self.A  # padded own observation and action
+        else:
+            width = sum(spec.obs_dims) + sum(spec.action_dims)
+        return width, spec.n_quantiles
+
+    def _atoms(self, critic, obs: torch.Tensor, own: torch.Tensor, others: torch.Tensor):
+        """Atoms ``[S, N, B, M]`` of every agent's critic.
+
+        obs: ``[S, N, B, D]`` padded observations; own: ``[S, N, B, A]`` the action each agent
+        is evaluated at; others: ``[S, N, B, A]`` the actions of everyone (for the central
+        critic, in which agent ``i``'s own slot is replaced by ``own[:, i]``).
+        """
+        S, N, B, _ = obs.shape
+        if self.spec.critic_input == "own":
+            inp = torch.cat([obs, own], dim=-1).reshape(self.G, B, -1)
+            return critic(inp).view(S, N, B, -1)
+        x = self._joint(obs.transpose(1, 2), self.obs_index)  # [S, B, Dx]
+        mixed = torch.where(
+            self.own_slot, own.transpose(1, 2).unsqueeze(1), others.transpose(1, 2).unsqueeze(1)
+        )  # [S, N(i), B, N, A]
+        return self._critic_values(critic, x, self._joint(mixed, self.act_index))
+
+    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """One quantile-critic step, one actor step and a Polyak update for every network.
+
+        Returns device tensors: ``critic_loss``, ``actor_loss`` (minus the CPT value or mean of
+        the predicted distribution at the actor's action), ``phi`` (the same CPT value, for
+        logging), ``scale`` (ones) and ``clipped`` (zero); all ``[S, N]`` except ``clipped``.
+        """
+        spec = self.spec
+        obs, actions = batch.obs.transpose(1, 2), batch.actions.transpose(1, 2)
+        taus = quantile_levels(spec.n_quantiles, self.device)
+        with torch.no_grad():
+            next_obs = batch.next_obs.transpose(1, 2)
+            a_next = self._policy(self.target_actor, next_obs)
+            z_next = self._atoms(self.target_critic, next_obs, a_next, a_next)
+            rewards = batch.rewards.transpose(1, 2).unsqueeze(-1)  # [S, N, B, 1]
+            not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
+            target = rewards + spec.gamma * not_done * z_next  # [S, N, B, M]
+        z = self._atoms(self.critic, obs, actions, actions)
+        loss = quantile_huber_loss(z, target, taus, spec.huber_kappa)  # [S, N, B]
+        critic_loss = self._masked(loss.mean(-1))
+        self._optimise(self.critic_opt, self.critic, critic_loss)
+
+        mu = self._policy(self.actor, obs)
+        with frozen(self.critic):
+            z_pi = self._atoms(self.critic, obs, mu, actions)
+        value = atoms_value(z_pi, self.profiles.params, self.profiles.is_cpt).mean(-1)  # [S, N]
+        actor_loss = self._masked(-value)
+        self._optimise(self.actor_opt, self.actor, actor_loss)
+        self._track_targets()
+        zeros = torch.zeros((), dtype=torch.long, device=self.device)
+        return {
+            "critic_loss": critic_loss.detach(),
+            "actor_loss": actor_loss.detach(),
+            "phi": value.detach(),
+            "scale": torch.ones_like(value),
+            "clipped": zeros,
+        }
