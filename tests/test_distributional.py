@@ -1,0 +1,177 @@
+"""The distributional variant (quantile loss, CPT of atoms) and fixed-policy agents."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from cptmarl.agents.distributional import atoms_value, quantile_huber_loss, quantile_levels
+from cptmarl.cli import main
+from cptmarl.cpt import CPTParams, cpt_value
+from cptmarl.errors import UserError
+from cptmarl.training.config import load_config
+from cptmarl.training.runner import Trainer, train
+
+TK92 = {"alpha": 0.88, "beta": 0.88, "lam": 2.25, "gamma": 0.61, "delta": 0.69}
+
+
+def pairwise_quantile_huber(pred, target, taus, kappa):
+    """The textbook O(M M') form, written from the definition."""
+    u = target.unsqueeze(-2) - pred.unsqueeze(-1)
+    huber = torch.where(u.abs() <= kappa, 0.5 * u**2, kappa * (u.abs() - 0.5 * kappa))
+    weight = (taus.unsqueeze(-1) - (u < 0).to(u.dtype)).abs()
+    return (weight * huber).mean(-1).sum(-1) / kappa
+
+
+@pytest.mark.parametrize("kappa", [0.1, 1.0, 7.5])
+@pytest.mark.parametrize("m_target", [1, 16, 33])
+def test_quantile_loss_matches_pairwise_definition(kappa, m_target):
+    g = torch.Generator().manual_seed(3)
+    pred = (torch.randn(4, 3, 16, generator=g, dtype=torch.float64) * 5).requires_grad_()
+    target = torch.randn(4, 3, m_target, generator=g, dtype=torch.float64) * 5
+    target[0, 0, :1] = pred[0, 0, :1].detach()  # a tie (u = 0)
+    target[0, 1, :1] = pred[0, 1, :1].detach() + kappa  # on the Huber threshold
+    taus = quantile_levels(16).double()
+    ours = quantile_huber_loss(pred, target, taus, kappa)
+    pred2 = pred.detach().clone().requires_grad_()
+    ref = pairwise_quantile_huber(pred2, target, taus, kappa)
+    torch.testing.assert_close(ours, ref, rtol=1e-9, atol=1e-9)
+    (g_ours,) = torch.autograd.grad((ours * torch.arange(4.0).view(4, 1, 1)).sum(), pred)
+    (g_ref,) = torch.autograd.grad((ref * torch.arange(4.0).view(4, 1, 1)).sum(), pred2)
+    torch.testing.assert_close(g_ours, g_ref, rtol=1e-9, atol=1e-9)
+
+
+def test_quantile_regression_recovers_the_quantiles():
+    """Minimising the loss against samples of U(0, 10) puts atom k near 10 * tau_k."""
+    target = torch.linspace(0, 10, 2001).view(1, -1)
+    atoms = torch.zeros(1, 8, requires_grad=True)
+    opt = torch.optim.Adam([atoms], lr=0.05)
+    taus = quantile_levels(8)
+    for _ in range(1500):
+        opt.zero_grad()
+        quantile_huber_loss(atoms, target, taus, 0.05).sum().backward()
+        opt.step()
+    torch.testing.assert_close(atoms.detach()[0], 10 * taus, atol=0.05, rtol=0)
+
+
+def test_cpt_of_atoms_is_the_cpt_value_of_the_discrete_lottery():
+    """Atoms of a lottery with probabilities in multiples of 1/M: exact CPT value."""
+    outcomes, probs = [-10.0, 5.0, 40.0], [0.25, 0.5, 0.25]
+    atoms = torch.tensor([40.0, -10, 5, 5, -10, 5, 40, 5]).view(1, 1, 1, 8)  # unsorted
+    params = CPTParams(*(torch.tensor(TK92[k]).view(1, 1, 1) for k in TK92))
+    got = atoms_value(atoms, params, torch.tensor([[True]]))
+    want = cpt_value(outcomes, probs, CPTParams(**TK92))
+    assert float(got) == pytest.approx(want, rel=1e-6)
+    mean = atoms_value(atoms, params, torch.tensor([[False]]))
+    assert float(mean) == pytest.approx(sum(o * p for o, p in zip(outcomes, probs)), rel=1e-6)
+
+
+def auction(**kw):
+    base = dict(
+        env="auction",
+        env_kwargs={"n_bidders": 2},
+        variant="distributional",
+        agents=[TK92, {"policy": "bne"}],
+        iterations=3,
+        num_envs=16,
+        steps_per_iteration=2,
+        updates_per_iteration=4,
+        batch_size=16,
+        hidden=[16, 16],
+        n_quantiles=8,
+        seeds=[0],
+    )
+    base.update(kw)
+    return load_config(base)
+
+
+@pytest.mark.parametrize("critic_input", ["own", "central"])
+def test_fixed_agent_never_learns_and_follows_its_rule(critic_input):
+    t = Trainer(auction(critic_input=critic_input))
+    learner = t.setup.learner
+    before = {k: v.clone() for k, v in learner.critic.state_dict().items()}
+    actor_before = {k: v.clone() for k, v in learner.actor.state_dict().items()}
+    for _ in range(3):
+        t.run_iteration()
+    for k, v in learner.critic.state_dict().items():  # group 1 = the fixed bidder
+        assert torch.equal(v[1], before[k][1]), k
+        assert not torch.equal(v[0], before[k][0]), k
+    for k, v in learner.actor.state_dict().items():
+        assert torch.equal(v[1], actor_before[k][1]), k
+    obs = torch.tensor([0.0, 0.3, 0.9]).view(1, 1, 3, 1).expand(1, 2, 3, 1)
+    actions = learner.act(obs, sigma=0.5, generators=t.noise_gens)
+    bids = (actions[0, 1, :, 0] + 1) * 50  # bne with 2 bidders: v / 2
+    torch.testing.assert_close(bids, torch.tensor([0.0, 15.0, 45.0]))
+    assert "loss/critic/bidder_1" not in t.rows[0] and "loss/critic/bidder_0" in t.rows[0]
+
+
+def test_linear_policy_and_agents_json(tmp_path):
+    run = train(auction(agents=[TK92, {"policy": {"linear": 0.25}}]), tmp_path / "r", False)
+    agents = json.loads((run / "agents.json").read_text())
+    assert agents[1]["risk"] == "fixed" and agents[1]["policy"] == {"linear": 0.25}
+    assert agents[0]["risk"] == "cpt" and agents[0]["obs_dim"] == 1
+
+
+def test_checkpoint_policy_replays_the_source_actor(tmp_path):
+    src = train(auction(variant="maddpg", agents="neutral"), tmp_path / "src", False)
+    cfg = auction(agents=[TK92, {"policy": {"checkpoint": str(src), "agent": "bidder_1"}}])
+    t = Trainer(cfg)
+    s = Trainer(auction(variant="maddpg", agents="neutral"))
+    from cptmarl.training.evaluate import latest_policy
+    from cptmarl.training.io import load_checkpoint
+
+    s.setup.learner.actor.load_state_dict(load_checkpoint(latest_policy(src))["actor"])
+    obs = torch.rand(1, 2, 5, 1)
+    want = s.setup.learner.act(obs)[0, 1]
+    got = t.setup.learner.act(obs, sigma=0.3, generators=t.noise_gens)[0, 1]
+    torch.testing.assert_close(got, want)
+
+
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"n_quantiles": 1}, "n_quantiles must be an integer >= 2"),
+        ({"critic_input": "global"}, "critic_input must be one of own, central"),
+        ({"agents": [TK92, {"policy": "tit-for-tat"}]}, "policy 'tit-for-tat' is unknown"),
+        ({"agents": [TK92, {"policy": {"linear": -1}}]}, "linear needs a slope >= 0"),
+        ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),
+        ({"agents": [TK92, {"policy": {"checkpoint": "/nope", "agent": "x"}}]}, "does not exist"),
+        (
+            {"env": "spread", "env_kwargs": {"n_agents": 2}, "agents": [TK92, {"policy": "bne"}]},
+            "has no named fixed policies",
+        ),
+    ],
+)
+def test_bad_distributional_and_policy_settings_are_one_line_errors(changes, message):
+    with pytest.raises(UserError, match=message):
+        Trainer(auction(**changes))
+
+
+def test_cli_trains_and_evaluates_the_distributional_variant(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(
+        "env: auction\nenv_kwargs: {n_bidders: 2}\nvariant: distributional\n"
+        "agents: [tk92, {policy: bne}]\niterations: 2\nnum_envs: 8\nsteps_per_iteration: 2\n"
+        "updates_per_iteration: 2\nbatch_size: 8\nhidden: [8]\nn_quantiles: 4\n"
+    )
+    out = tmp_path / "run"
+    assert main(["train", "--config", str(cfg), "--out", str(out), "--quiet"]) == 0
+    assert main(["evaluate", str(out)]) == 0
+    assert (out / "eval" / "bids.csv").is_file()
+
+
+def test_stacked_seeds_are_independent():
+    """Seed 0 learns the same whether seed 1 or seed 2 is stacked beside it (1e-5)."""
+
+    def rows(seeds):
+        t = Trainer(auction(seeds=seeds))
+        for _ in range(3):
+            t.run_iteration()
+        return [r for r in t.rows if r["seed"] == 0]
+
+    for ra, rb in zip(rows([0, 1]), rows([0, 2]), strict=True):
+        for k in ra:
+            if k.startswith(("reward/", "loss/")):
+                assert rb[k] == pytest.approx(ra[k], rel=1e-5, abs=1e-6), k
