@@ -65,7 +65,9 @@ def test_cpt_of_atoms_is_the_cpt_value_of_the_discrete_lottery():
     want = cpt_value(outcomes, probs, CPTParams(**TK92))
     assert float(got) == pytest.approx(want, rel=1e-6)
     mean = atoms_value(atoms, params, torch.tensor([[False]]))
-    assert float(mean) == pytest.approx(sum(o * p for o, p in zip(outcomes, probs)), rel=1e-6)
+    assert float(mean) == pytest.approx(
+        sum(o * p for o, p in zip(outcomes, probs, strict=True)), rel=1e-6
+    )
 
 
 def auction(**kw):
