@@ -177,3 +177,35 @@ def test_stacked_seeds_are_independent():
         for k in ra:
             if k.startswith(("reward/", "loss/")):
                 assert rb[k] == pytest.approx(ra[k], rel=1e-5, abs=1e-6), k
+
+
+PWL = [1.94671279, 0.0, 0.69678392, 0.11132902, 2.70977837, -1.70977837, 0.08906833, 0.90467621]
+
+
+@pytest.mark.parametrize("variant", ["cpt", "observability", "dynamic", "distributional"])
+def test_pwl_weighting_trains_in_every_variant(variant):
+    pwl = {**TK92, "weighting": "pwl", "pwl_gain": PWL, "pwl_loss": PWL}
+    cfg = auction(
+        variant=variant,
+        agents=[pwl, "neutral"],
+        iterations=4,
+        adaptive={"freeze_iterations": 1, "update_every": 1, "lr": 10.0, "kappa": 1.0},
+    )
+    t = Trainer(cfg)
+    for _ in range(cfg.iterations):
+        t.run_iteration()
+    last = t.rows[-1]
+    assert all(v == v for v in last.values() if isinstance(v, float))  # no NaN
+    if variant == "dynamic":  # alpha and lambda adapt, the weighting has nothing to adapt
+        assert last["cpt/bidder_0/alpha"] != pytest.approx(0.88, abs=1e-7)
+        assert last["cpt/bidder_0/gamma"] == pytest.approx(0.61)
+
+
+def test_pwl_agents_must_share_their_lists():
+    other = [0.5, 0.0, 1.5, -0.5, 0.5]
+    agents = [
+        {**TK92, "weighting": "pwl", "pwl_gain": PWL, "pwl_loss": PWL},
+        {**TK92, "weighting": "pwl", "pwl_gain": other, "pwl_loss": PWL},
+    ]
+    with pytest.raises(UserError, match="must share pwl_gain and pwl_loss"):
+        Trainer(auction(variant="cpt", agents=agents))

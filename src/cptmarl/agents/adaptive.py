@@ -50,6 +50,9 @@ class AdaptiveParams(nn.Module):
     def __init__(self, initial: CPTParams, is_cpt: torch.Tensor) -> None:
         super().__init__()
         self.weighting = initial.weighting
+        # pwl weighting has no gamma/delta to learn: only alpha and lambda adapt.
+        self.pwl = {"pwl_gain": initial.pwl_gain, "pwl_loss": initial.pwl_loss}
+        names = ("alpha", "lam") if initial.weighting == "pwl" else tuple(BOUNDS)
         self.register_buffer("beta", initial.beta.detach().clone())
         self.register_buffer("mask", is_cpt.unsqueeze(-1).clone())
         self.register_buffer("prev_bellman_gap", torch.full_like(initial.alpha, float("nan")))
@@ -57,9 +60,12 @@ class AdaptiveParams(nn.Module):
         for name, (lo, hi) in BOUNDS.items():
             value = getattr(initial, name).detach()
             self.register_buffer(f"fixed_{name}", value.clone())
-            self.raw[name] = nn.Parameter(_to_raw(value, lo, hi))
+            if name in names:
+                self.raw[name] = nn.Parameter(_to_raw(value, lo, hi))
 
     def value(self, name: str) -> torch.Tensor:
+        if name not in self.raw:
+            return getattr(self, f"fixed_{name}")
         lo, hi = BOUNDS[name]
         learned = lo + (hi - lo) * torch.sigmoid(self.raw[name])
         return torch.where(self.mask, learned, getattr(self, f"fixed_{name}"))
@@ -73,6 +79,7 @@ class AdaptiveParams(nn.Module):
             gamma=self.value("gamma"),
             delta=self.value("delta"),
             weighting=self.weighting,
+            **(self.pwl if self.weighting == "pwl" else {}),
             validate=False,  # in range by construction; validating would sync every call
         )
 

@@ -162,10 +162,15 @@ def build_profiles(
     if len(kinds) > 1:
         raise ValueError(f"CPT agents must share one weighting family, got {sorted(kinds)}")
     weighting = kinds.pop() if kinds else "identity"
-    if weighting not in ("tk", "prelec", "identity"):
-        raise ValueError(
-            f"the learner supports tk, prelec or identity weighting, not {weighting!r}"
-        )
+    pwl: dict[str, Any] = {}
+    if weighting == "pwl":
+        # pwl lists are plain data, not stackable tensors: CPT agents must share them. Neutral
+        # agents carry them too, but every place weighting enters masks neutral agents out.
+        lists = {(r.params.pwl_gain, r.params.pwl_loss) for r in risks if r.params is not None}
+        if len(lists) > 1:
+            raise ValueError("CPT agents with pwl weighting must share pwl_gain and pwl_loss")
+        gain, loss = lists.pop()
+        pwl = {"pwl_gain": gain, "pwl_loss": loss}
 
     def column(get) -> torch.Tensor:
         values = torch.tensor([float(get(r)) for r in risks], dtype=torch.float32, device=device)
@@ -181,6 +186,7 @@ def build_profiles(
         gamma=field("gamma", NEUTRAL_WEIGHT_PARAM),
         delta=field("delta", NEUTRAL_WEIGHT_PARAM),
         weighting=weighting,
+        **pwl,
     )
     is_cpt = torch.tensor([r.is_cpt for r in risks], device=device).expand(n_seeds, -1)
     vis = visibility.to(device=device, dtype=torch.float32).clone()

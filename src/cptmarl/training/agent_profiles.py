@@ -12,6 +12,7 @@ from cptmarl.errors import UserError
 
 _CPT_KEYS = ("alpha", "beta", "lam", "gamma", "delta", "weighting")
 _CONST_KEYS = ("w_plus_const", "w_minus_const")
+_PWL_KEYS = ("pwl_gain", "pwl_loss")  # the L lists of weighting: pwl (instead of gamma, delta)
 
 
 def parse_agent(entry: Any, where: str) -> AgentRisk:
@@ -34,17 +35,20 @@ def parse_agent(entry: Any, where: str) -> AgentRisk:
         raise UserError(
             f"{where}: a risk profile must be 'neutral', a preset name or a mapping, got {entry!r}"
         )
-    unknown = set(entry) - set(_CPT_KEYS) - set(_CONST_KEYS)
+    unknown = set(entry) - set(_CPT_KEYS) - set(_CONST_KEYS) - set(_PWL_KEYS)
     if unknown:
         raise UserError(
             f"{where}: unknown key(s) {sorted(unknown)}; allowed: "
-            f"{', '.join(_CPT_KEYS + _CONST_KEYS)}"
+            f"{', '.join(_CPT_KEYS + _CONST_KEYS + _PWL_KEYS)}"
         )
-    missing = [k for k in ("alpha", "beta", "lam", "gamma", "delta") if k not in entry]
+    needed = ("alpha", "beta", "lam")
+    if entry.get("weighting") != "pwl":
+        needed += ("gamma", "delta")
+    missing = [k for k in needed if k not in entry]
     if missing:
         raise UserError(f"{where}: missing CPT parameter(s) {missing}")
     try:
-        params = CPTParams(**{k: entry[k] for k in _CPT_KEYS if k in entry})
+        params = CPTParams(**{k: entry[k] for k in _CPT_KEYS + _PWL_KEYS if k in entry})
     except (TypeError, ValueError) as exc:
         raise UserError(f"{where}: {exc}") from None
     consts = {k: float(entry.get(k, 1.0)) for k in _CONST_KEYS}
@@ -131,6 +135,8 @@ def describe(
         params = None
         if r.params is not None:
             params = {k: _plain(getattr(r.params, k)) for k in _CPT_KEYS}
+            if r.params.weighting == "pwl":
+                params.update({k: list(getattr(r.params, k)) for k in _PWL_KEYS})
             params.update(w_plus_const=r.w_plus_const, w_minus_const=r.w_minus_const)
         if r.is_fixed:
             out.append({"name": name, "risk": "fixed", "params": None, "policy": r.policy, **sizes})
