@@ -1,0 +1,25 @@
+# cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
+name: theory-sym-neutral
+description: 'Theory check T1′: two risk-neutral bidders in self-play learn the Bayes-Nash bid v/2.'
+paper_ref:
+  table1_row: none (our theory check, not the paper's)
+  figure: fig8 (ours)
+  source: cptmarl theory check T1′; the theoretical curve is computed by cptmarl.theory
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: as theory-sym-cpt with neutral bidders'}
+env: auction
+env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
+variant: distributional
+agents: [neutral, neutral]
+critic_input: own
+n_quantiles: 64
+iterations: 100
+num_envs: 64
+steps_per_iteration: 8
+updates_per_iteration: 50
+batch_size: 256
+buffer_size: 50000
+lr_actor: 1.0e-3
+lr_critic: 1.0e-3
+sigma_start: 0.3
+sigma_end: 0.05
+seeds: [0, 1, 2, 3, 4]
