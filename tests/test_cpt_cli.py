@@ -96,3 +96,30 @@ def test_fractions_are_accepted(capsys):
 def test_cpt_without_subcommand_prints_help(capsys):
     assert main(["cpt"]) == 0
     assert "value" in capsys.readouterr().out
+
+
+def test_value_with_ref_matches_reference(capsys):
+    ref_file = json.loads(
+        (Path(__file__).parent / "data" / "cpt_reference_ref_values.json").read_text()
+    )
+    case = next(
+        c
+        for c in ref_file["cases"]
+        if c["params"] == "tk92" and c["lottery"] == "coin_pm100" and c["ref"] == 10.0
+    )
+    assert main([*ARGS, "--preset", "tk92", "--ref", "10", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["params"]["ref"] == 10.0
+    assert close(out["cpt_value"], case["cpt_value"])
+    assert close(out["certainty_equivalent"], case["certainty_equivalent"])
+    assert main([*ARGS, "--ref", "10"]) == 0
+    assert "ref=10" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("bad", ["nan", "1e999", "ten"])
+def test_bad_ref_is_a_one_line_error(bad, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([*ARGS, "--ref", bad])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--ref" in err and "Traceback" not in err

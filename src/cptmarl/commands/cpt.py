@@ -4,9 +4,10 @@ Example::
 
     cptmarl cpt value --outcomes 100 -100 --probs 0.5 0.5 --preset tk92
     cptmarl cpt value --outcomes 100 -100 --probs 0.5 0.5 --alpha 0.9 --lam 1.5 --json
+    cptmarl cpt value --outcomes 30 0 --probs 0.5 0.5 --ref 10
 
 The parameters start from ``--preset`` (default ``tk92``); each of ``--alpha --beta --lam
---gamma --delta --weighting`` given overrides that field.
+--gamma --delta --ref --weighting`` given overrides that field.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from fractions import Fraction
 
 from cptmarl.errors import UserError
 
-_FIELDS = ("alpha", "beta", "lam", "gamma", "delta")
+_FIELDS = ("alpha", "beta", "lam", "gamma", "delta", "ref")
 
 
 def _number(text: str) -> float:
@@ -26,6 +27,8 @@ def _number(text: str) -> float:
         return float(Fraction(text.strip()))
     except (ValueError, ZeroDivisionError):
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    except OverflowError:
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}") from None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,7 +47,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=(
             "Exact CPT value, rank-dependent decision weights and certainty equivalent of a "
             "discrete lottery. Parameters start from --preset (default tk92); any of "
-            "--alpha/--beta/--lam/--gamma/--delta/--weighting overrides a field."
+            "--alpha/--beta/--lam/--gamma/--delta/--ref/--weighting overrides a field."
         ),
     )
     value.add_argument("--outcomes", type=_number, nargs="+", required=True, metavar="X")
@@ -57,6 +60,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     value.add_argument("--lam", type=float, help="loss aversion lambda")
     value.add_argument("--gamma", type=float, help="weighting parameter of gains (w+)")
     value.add_argument("--delta", type=float, help="weighting parameter of losses (w-)")
+    value.add_argument(
+        "--ref",
+        type=_number,
+        help="reference point (default 0): outcomes >= ref are gains, valued u(x - ref)",
+    )
     value.add_argument("--weighting", choices=("tk", "prelec", "identity", "pwl"))
     value.add_argument(
         "--pwl-gain", type=float, nargs="+", metavar="L", help="pwl list of w+ (s1 i1 ... bp1 ..)"
@@ -112,6 +120,8 @@ def _value(args: argparse.Namespace) -> int:
     desc = f"alpha={p.alpha:g} beta={p.beta:g} lambda={p.lam:g} weighting={p.weighting}"
     if p.weighting in ("tk", "prelec"):
         desc += f" gamma={p.gamma:g} delta={p.delta:g}"
+    if p.ref != 0.0:
+        desc += f" ref={p.ref:g}"
     print(f"parameters:            {desc}")
     print(f"expected value:        {ev:.12g}")
     print(f"CPT value:             {value:.12g}")

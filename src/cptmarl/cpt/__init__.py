@@ -6,7 +6,8 @@ Public API:
 - :func:`utility`, :func:`inverse_utility`
 - :func:`weight_gain`, :func:`weight_loss` (and the families :func:`tk_weight`,
   :func:`prelec_weight`, :func:`pwl_weight`)
-- :func:`cpt_value`, :func:`decision_weights`, :func:`certainty_equivalent` (exact, float64)
+- :func:`cpt_value`, :func:`decision_weights`, :func:`certainty_equivalent` (exact, float64),
+  :func:`cpt_value_batched` (exact, many lotteries at once)
 - :func:`cpt_estimate`, :func:`cpt_estimate_parts` (batch estimator from samples)
 
 See docs/cpt.md for the formulas and conventions.
@@ -17,10 +18,12 @@ from cptmarl.cpt.lottery import (
     DecisionWeights,
     certainty_equivalent,
     cpt_value,
+    cpt_value_batched,
     cpt_value_tensor,
     decision_weights,
 )
 from cptmarl.cpt.params import (
+    NUMERIC_FIELDS,
     PRESETS,
     TK_MIN_GAMMA,
     WEIGHTINGS,
@@ -39,6 +42,7 @@ from cptmarl.cpt.weighting import (
 )
 
 __all__ = [
+    "NUMERIC_FIELDS",
     "PRESETS",
     "TK_MIN_GAMMA",
     "UTILITY_EPS",
@@ -50,6 +54,7 @@ __all__ = [
     "cpt_estimate",
     "cpt_estimate_parts",
     "cpt_value",
+    "cpt_value_batched",
     "cpt_value_tensor",
     "decision_weights",
     "get_preset",

@@ -6,7 +6,9 @@ This is the quantile estimator of Prashanth et al. (2016) and what the paper's Â
 
     C+ = sum_i u+(X_(i)) * [w+((n+1-i)/n) - w+((n-i)/n)]
     C- = sum_i u-(X_(i)) * [w-(i/n) - w-((i-1)/n)]
-    C  = C+ - C-,        u+(x) = max(u(x), 0),  u-(x) = max(-u(x), 0).
+    C  = C+ - C-,        u+(x) = max(u(x - ref), 0),  u-(x) = max(-u(x - ref), 0)
+
+(``ref = params.ref``, default 0: samples ``>= ref`` are gains).
 
 Cost: one ``torch.sort`` along the sample dim plus elementwise work; the weighting functions
 are evaluated once per row on the ``n+1`` grid probabilities ``k/n`` (once in total, and
@@ -23,12 +25,12 @@ from typing import NamedTuple
 
 import torch
 
-from cptmarl.cpt.params import CPTParams
-from cptmarl.cpt.utility import UTILITY_EPS, utility
+from cptmarl.cpt.params import NUMERIC_FIELDS, CPTParams
+from cptmarl.cpt.utility import UTILITY_EPS, has_ref, utility
 from cptmarl.cpt.weighting import _logs, prelec_from_log, tk_from_logs, weight_gain, weight_loss
 from cptmarl.errors import UserError
 
-_FIELDS = ("alpha", "beta", "lam", "gamma", "delta")
+_FIELDS = NUMERIC_FIELDS
 _CACHE: OrderedDict[tuple, tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]] = OrderedDict()
 _CACHE_SIZE = 64
 
@@ -189,8 +191,11 @@ def _prepare(
             )
     x, params, mask = _align(x, params, dim, mask)
     B = x.shape[-1]
+    shift = has_ref(params)
     if mask is None:
         xs = torch.sort(x, dim=-1).values
+        if shift:  # (after the sort: one ref per row keeps the order)
+            xs = xs - params.ref
         wg, wl, wl_lam = _cached_grid_weights(B, params, x.dtype, x.device)
         nonempty = None if min_count <= B else torch.zeros_like(x[..., 0], dtype=torch.bool)
     else:
@@ -198,11 +203,15 @@ def _prepare(
         xs = torch.sort(key, dim=-1).values
         n = mask.sum(dim=-1, keepdim=True)
         kept = torch.arange(B, device=x.device) < n
+        if shift:
+            xs = xs - params.ref
         xs = torch.where(kept, xs, torch.zeros_like(xs))
         n_f = n.clamp_min(1).to(x.dtype)
         wg, wl = _grid_weights(n_f, B, params, x.dtype, x.device)
         wl_lam = None
         nonempty = n[..., 0] >= max(int(min_count), 1)
+    if shift:  # xs now holds x - ref: the rest of the computation uses reference point 0
+        params = params.replace(validate=False, ref=0.0)
     return xs, wg, wl, wl_lam, params, nonempty
 
 

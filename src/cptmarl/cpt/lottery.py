@@ -2,15 +2,17 @@
 
 For a lottery with distinct outcomes ``x_1 < ... < x_m`` and probabilities ``q_1 .. q_m``
 (duplicates in the input are merged by adding their probabilities), the rank-dependent
-decision weights are (reference point 0; 0 counts as a gain, where ``u(0) = 0``):
+decision weights are (relative to the reference point ``r = params.ref``, default 0; ``x = r``
+counts as a gain, where ``u(0) = 0``):
 
-    gains  x_i >= 0:  pi_i = w+(P(X >= x_i)) - w+(P(X > x_i))     (ranked from the best down)
-    losses x_j <  0:  pi_j = w-(P(X <= x_j)) - w-(P(X < x_j))     (ranked from the worst up)
+    gains  x_i >= r:  pi_i = w+(P(X >= x_i)) - w+(P(X > x_i))     (ranked from the best down)
+    losses x_j <  r:  pi_j = w-(P(X <= x_j)) - w-(P(X < x_j))     (ranked from the worst up)
 
-and ``C = sum_i pi_i u(x_i)``, which is the Choquet integral
-``int_0^inf w+(P(u(X) > z)) dz - int_0^inf w-(P(u(X) < -z)) dz``. The tail probabilities of gains
-are suffix sums and those of losses prefix sums, so tiny tail probabilities keep full relative
-precision. Everything is computed in float64; the parameters must hold one value each.
+and ``C = sum_i pi_i u(x_i - r)``, which is the Choquet integral
+``int_0^inf w+(P(u(X - r) > z)) dz - int_0^inf w-(P(u(X - r) < -z)) dz``. The tail
+probabilities of gains are suffix sums and those of losses prefix sums, so tiny tail
+probabilities keep full relative precision. Everything is computed in float64; the parameters
+must hold one value each.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from typing import NamedTuple
 
 import torch
 
-from cptmarl.cpt.params import CPTParams
-from cptmarl.cpt.utility import inverse_utility, utility
+from cptmarl.cpt.params import NUMERIC_FIELDS, CPTParams
+from cptmarl.cpt.utility import UTILITY_EPS, has_ref, inverse_utility, utility
 from cptmarl.cpt.weighting import weight_gain, weight_loss
 from cptmarl.errors import UserError
 
@@ -46,7 +48,7 @@ def _scalar_params(params: CPTParams) -> CPTParams:
             "use cpt_estimate for stacked (batched) parameters"
         )
     changes = {}
-    for name in ("alpha", "beta", "lam", "gamma", "delta"):
+    for name in NUMERIC_FIELDS:
         v = getattr(params, name)
         if isinstance(v, torch.Tensor):
             changes[name] = v.reshape(()).to(torch.float64)
@@ -91,7 +93,7 @@ def _merge(x: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
 
 
 def _weights(ux: torch.Tensor, uq: torch.Tensor, params: CPTParams) -> torch.Tensor:
-    gain = ux >= 0
+    gain = (ux - params.ref if has_ref(params) else ux) >= 0
     # Gains: suffix sums. P(X >= x_i) = sum_{j >= i} q_j (gains only, the best outcomes).
     qg = torch.where(gain, uq, torch.zeros_like(uq))
     ge = qg.flip(0).cumsum(0).flip(0)
@@ -115,8 +117,8 @@ def decision_weights(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -
 
     Returns:
         :class:`DecisionWeights` ``(outcomes [k], weights [k])`` for the ``k`` distinct outcomes
-        in increasing order. Gains' weights sum to ``w+(P(X >= 0))`` and losses' to
-        ``w-(P(X < 0))``; they need not sum to 1.
+        in increasing order. Gains' weights sum to ``w+(P(X >= ref))`` and losses' to
+        ``w-(P(X < ref))``; they need not sum to 1.
 
     Raises:
         UserError: mismatched lengths, non-finite values, negative probabilities or a sum
@@ -137,7 +139,7 @@ def cpt_value_tensor(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -
 
 
 def cpt_value(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -> float:
-    """Exact CPT value ``C = sum_i pi_i u(x_i)`` of a discrete lottery, in float64.
+    """Exact CPT value ``C = sum_i pi_i u(x_i - ref)`` of a discrete lottery, in float64.
 
     Args:
         outcomes: ``[m]`` outcomes, any order, duplicates allowed.
@@ -151,6 +153,55 @@ def cpt_value(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -> float
 
 
 def certainty_equivalent(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -> float:
-    """The sure amount with the same CPT value: ``CE = u^{-1}(C)`` (float64, Python float)."""
+    """The sure amount with the same CPT value: ``u(CE - ref) = C``, so
+    ``CE = ref + u^{-1}(C)`` (float64, Python float)."""
     c = cpt_value_tensor(outcomes, probs, params).detach()
     return float(inverse_utility(c, _scalar_params(params)))
+
+
+def cpt_value_batched(
+    outcomes: torch.Tensor, probs: torch.Tensor, params: CPTParams, *, eps: float = UTILITY_EPS
+) -> torch.Tensor:
+    """Exact CPT values of many discrete lotteries at once (batched :func:`cpt_value_tensor`).
+
+    Args:
+        outcomes: ``[..., m]`` outcomes of each lottery (last dim), any order, ties allowed.
+        probs: ``[..., m]`` their probabilities (broadcast against ``outcomes``); each row must
+            be >= 0 and sum to 1 (not checked here: this is the fast path, e.g. for a grid search
+            over bids; use :func:`cpt_value` for checked single lotteries).
+        params: :class:`CPTParams`; tensor fields broadcast against ``[..., 1]`` (size 1 on the
+            outcome dim), e.g. ``[G, 1]`` for outcomes ``[G, m]``.
+        eps: the utility's linear region (see :func:`cptmarl.cpt.utility`).
+
+    Returns:
+        ``C`` of shape ``broadcast(outcomes, probs, params)[:-1]``, the dtype of the inputs;
+        differentiable in the outcomes, the probabilities and every tensor parameter.
+
+    The outcomes are sorted along the last dim; tied outcomes get per-position weights that add
+    up to the tie's decision weight (the telescoping sums of :func:`decision_weights`), so no
+    merging is needed.
+    """
+    x = torch.as_tensor(outcomes)
+    if not torch.is_floating_point(x):
+        x = x.to(torch.get_default_dtype())
+    q = torch.as_tensor(probs, dtype=x.dtype, device=x.device)
+    x, q = torch.broadcast_tensors(x, q)
+    if x.ndim == 0:
+        raise UserError("cpt_value_batched needs outcomes with a last (outcome) dim")
+    xs, order = torch.sort(x, dim=-1)
+    qs = q.gather(-1, order)
+    z = xs - params.ref if has_ref(params) else xs
+    gain = z >= 0
+    zero = torch.zeros_like(qs)
+    # Gains: suffix sums P(X >= x_i) of the gain probabilities; P(X > x_i) is the next one.
+    ge = torch.where(gain, qs, zero).flip(-1).cumsum(-1).flip(-1)
+    gt = torch.cat([ge[..., 1:], zero[..., :1]], dim=-1)
+    # Losses: prefix sums P(X <= x_j); P(X < x_j) is the previous one.
+    le = torch.where(gain, zero, qs).cumsum(-1)
+    lt = torch.cat([zero[..., :1], le[..., :-1]], dim=-1)
+    pi = torch.where(
+        gain,
+        weight_gain(ge, params) - weight_gain(gt, params),
+        weight_loss(le, params) - weight_loss(lt, params),
+    )
+    return (pi * utility(xs, params, eps=eps)).sum(-1)

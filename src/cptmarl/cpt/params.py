@@ -2,7 +2,8 @@
 
 A :class:`CPTParams` holds ``alpha`` (curvature of gains), ``beta`` (curvature of losses),
 ``lam`` (loss aversion), ``gamma`` and ``delta`` (the weighting parameters of gains and of
-losses) and ``weighting``, the family of the probability weighting function:
+losses), ``ref`` (the reference point: an outcome ``x`` is a gain when ``x >= ref`` and is valued
+``u(x - ref)``; default 0) and ``weighting``, the family of the probability weighting function:
 
 ``"tk"``
     Tversky–Kahneman (1992): ``w(p) = p^g / (p^g + (1-p)^g)^(1/g)``; ``g = gamma`` for gains,
@@ -17,9 +18,9 @@ losses) and ``weighting``, the family of the probability weighting function:
     ``w(p) = s_k * p + i_k`` on ``[bp(k-1), bp(k))`` with ``bp0 = 0`` and ``bpn = 1`` (a point
     exactly on a breakpoint belongs to the segment on its right). ``gamma``/``delta`` ignored.
 
-Every field except ``weighting`` and the pwl lists may be a Python float or a torch tensor. Tensor
-fields let the learner make parameters learnable and stack one parameter set per agent/seed:
-a field of shape ``[G, 1]`` broadcasts against samples of shape ``[G, B]`` (see
+The numeric fields (``alpha, beta, lam, gamma, delta, ref``) may each be a Python float or a
+torch tensor. Tensor fields let the learner make parameters learnable and stack one parameter
+set per agent/seed: a field of shape ``[G, 1]`` broadcasts against samples of shape ``[G, B]`` (see
 :func:`stack_params` and :func:`cptmarl.cpt.cpt_estimate`). Validation runs at construction
 (for tensors it costs one device sync per field); pass ``validate=False`` to skip it when
 the values are valid by construction (e.g. reparameterised learnable tensors in a hot loop).
@@ -49,6 +50,9 @@ PWL_TOL = 1e-6
 
 Scalar = float | torch.Tensor
 
+#: The numeric fields (each a float or a tensor), in declaration order.
+NUMERIC_FIELDS = ("alpha", "beta", "lam", "gamma", "delta", "ref")
+
 
 def _is_tensor(x: Any) -> bool:
     return isinstance(x, torch.Tensor)
@@ -73,6 +77,22 @@ def _check_positive(name: str, value: Any) -> None:
         raise UserError(f"{name} must be a number, got {value!r}") from None
     if not math.isfinite(f) or f <= 0:
         raise UserError(f"{name} must be finite and > 0, got {f!r}")
+
+
+def _check_finite(name: str, value: Any) -> None:
+    """Check that a float or tensor parameter is finite (any sign; a tensor: every element)."""
+    if _is_tensor(value):
+        if not torch.is_floating_point(value):
+            raise UserError(f"{name} must be a floating-point tensor, got dtype {value.dtype}")
+        v = value.detach()
+        if v.numel() == 0:
+            raise UserError(f"{name} is an empty tensor")
+        bad = ~torch.isfinite(v)
+        if bool(bad.any()):
+            first = v[bad].flatten()[0].item()
+            raise UserError(f"{name} must be finite, got {first!r} (in a tensor)")
+    elif not math.isfinite(float(value)):
+        raise UserError(f"{name} must be finite, got {float(value)!r}")
 
 
 def _check_tk(name: str, value: Any) -> None:
@@ -142,6 +162,8 @@ class CPTParams:
         delta: weighting parameter of losses (``w-``); same ranges as ``gamma``.
         weighting: ``"tk"``, ``"prelec"``, ``"identity"`` or ``"pwl"``.
         pwl_gain, pwl_loss: for ``"pwl"`` only, the ``L`` lists of ``w+`` and ``w-``.
+        ref: reference point (any finite number, default 0): outcomes ``x >= ref`` are gains,
+            the others losses, and ``x`` is valued ``u(x - ref)``.
         validate: check the values (default); ``False`` skips the checks (and their syncs).
 
     Raises:
@@ -156,6 +178,7 @@ class CPTParams:
     weighting: str = "tk"
     pwl_gain: tuple[float, ...] | None = None
     pwl_loss: tuple[float, ...] | None = None
+    ref: Scalar = 0.0
     validate: bool = field(default=True, repr=False)
 
     def __post_init__(self) -> None:
@@ -164,7 +187,7 @@ class CPTParams:
                 f"unknown weighting {self.weighting!r}; choose one of {', '.join(WEIGHTINGS)}"
             )
         # Python numbers become floats (ints, numpy scalars); tensors stay tensors.
-        for name in ("alpha", "beta", "lam", "gamma", "delta"):
+        for name in NUMERIC_FIELDS:
             v = getattr(self, name)
             if not _is_tensor(v):
                 try:
@@ -182,6 +205,7 @@ class CPTParams:
             return
         for name in ("alpha", "beta", "lam"):
             _check_positive(name, getattr(self, name))
+        _check_finite("ref", self.ref)
         if self.weighting in ("tk", "prelec"):
             for name in ("gamma", "delta"):
                 _check_positive(name, getattr(self, name))
@@ -191,7 +215,8 @@ class CPTParams:
     # ----------------------------------------------------------------------------- presets
     @classmethod
     def tk92(cls) -> CPTParams:
-        """Tversky & Kahneman (1992) medians: 0.88, 0.88, 2.25, 0.61, 0.69, TK weighting."""
+        """Tversky & Kahneman (1992) medians: 0.88, 0.88, 2.25, 0.61, 0.69, TK weighting, ref 0
+        (``CPTParams.tk92().replace(ref=10.0)`` moves the reference point)."""
         return cls(0.88, 0.88, 2.25, 0.61, 0.69, weighting="tk")
 
     @classmethod
@@ -202,7 +227,8 @@ class CPTParams:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> CPTParams:
         """Build from a mapping: either this class's field names, or the reference-file format
-        ``{"alpha", "beta", "lambda", "w_plus": {"kind", "gamma"|"a"|"L"}, "w_minus": {...}}``."""
+        ``{"alpha", "beta", "lambda", "w_plus": {"kind", "gamma"|"a"|"L"}, "w_minus": {...}}``
+        (with an optional ``"ref"``, default 0)."""
         if "w_plus" not in d and "w_minus" not in d:
             known = {f.name for f in dataclasses.fields(cls)}
             extra = set(d) - known - {"name"}
@@ -229,6 +255,7 @@ class CPTParams:
             weighting=kind,
             pwl_gain=wp.get("L") if kind == "pwl" else None,
             pwl_loss=wm.get("L") if kind == "pwl" else None,
+            ref=d.get("ref", 0.0),
         )
 
     # ----------------------------------------------------------------------------- helpers
@@ -250,7 +277,7 @@ class CPTParams:
         """Move/cast the tensor fields (``Tensor.to`` arguments); float fields are kept."""
         changes = {
             name: getattr(self, name).to(*args, **kwargs)
-            for name in ("alpha", "beta", "lam", "gamma", "delta")
+            for name in NUMERIC_FIELDS
             if _is_tensor(getattr(self, name))
         }
         return dataclasses.replace(self, validate=False, **changes)
@@ -259,8 +286,7 @@ class CPTParams:
     def is_scalar(self) -> bool:
         """True when every field holds one value (floats, or tensors with one element)."""
         return all(
-            not _is_tensor(v) or v.numel() == 1
-            for v in (self.alpha, self.beta, self.lam, self.gamma, self.delta)
+            not _is_tensor(v) or v.numel() == 1 for v in (getattr(self, n) for n in NUMERIC_FIELDS)
         )
 
     def __eq__(self, other: object) -> bool:
@@ -348,6 +374,7 @@ def stack_params(
         lam=col("lam"),
         gamma=col("gamma"),
         delta=col("delta"),
+        ref=col("ref"),
         weighting=first.weighting,
         pwl_gain=first.pwl_gain,
         pwl_loss=first.pwl_loss,

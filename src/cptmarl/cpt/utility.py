@@ -1,8 +1,12 @@
 """The CPT value function (utility) ``u`` and its inverse.
 
-``u(x) = x^alpha`` for ``x >= 0`` and ``u(x) = -lam * (-x)^beta`` for ``x < 0`` (reference point
-0; losses keep their negative sign). The derivative of ``x^alpha`` is infinite at 0 when
-``alpha < 1``; to keep gradients finite everywhere, ``u`` is evaluated as
+``u(x) = x^alpha`` for ``x >= 0`` and ``u(x) = -lam * (-x)^beta`` for ``x < 0`` (losses keep
+their negative sign). With a reference point ``ref`` (:class:`CPTParams` field, default 0) an
+outcome ``x`` is valued ``u(x - ref)``: :func:`utility` returns ``u(x - ref)`` and
+:func:`inverse_utility` its inverse ``ref + u^{-1}(v)``; below, ``x`` stands for ``x - ref``.
+
+The derivative of ``x^alpha`` is infinite at 0 when ``alpha < 1``; to keep gradients finite
+everywhere, ``u`` is evaluated as
 
     u(x) = x * c^(alpha - 1)           (gains),     c = max(|x|, eps)
     u(x) = lam * x * c^(beta - 1)      (losses),
@@ -35,21 +39,30 @@ def _power_factor(log_c: torch.Tensor, exponent: float | torch.Tensor) -> torch.
     return torch.exp(log_c * exponent)
 
 
+def has_ref(params: CPTParams) -> bool:
+    """True when the reference point is not the float 0 (a tensor ``ref`` always counts)."""
+    ref = params.ref
+    return isinstance(ref, torch.Tensor) or ref != 0.0
+
+
 def utility(x: torch.Tensor, params: CPTParams, *, eps: float = UTILITY_EPS) -> torch.Tensor:
-    """Elementwise CPT utility ``u(x)``.
+    """Elementwise CPT utility ``u(x - ref)`` (``ref = params.ref``, default 0).
 
     Args:
         x: outcomes, any shape ``[...]``, floating point.
         params: :class:`CPTParams`; tensor fields must broadcast against ``x``.
-        eps: magnitude below which ``u`` is linear (keeps ``du/dx`` finite at 0).
+        eps: magnitude below which ``u`` is linear (keeps ``du/dx`` finite at ``x = ref``).
 
     Returns:
-        ``u(x)``, shape ``broadcast(x, params)``; differentiable in ``x`` and in every tensor
-        parameter, with finite gradients everywhere (including ``x = 0``).
+        ``u(x - ref)``, shape ``broadcast(x, params)``; differentiable in ``x`` and in every
+        tensor parameter (``ref`` included), with finite gradients everywhere (also at
+        ``x = ref``).
     """
     x = torch.as_tensor(x)
     if not torch.is_floating_point(x):
         x = x.to(torch.get_default_dtype())
+    if has_ref(params):
+        x = x - params.ref
     log_c = torch.log(x.abs().clamp_min(eps))
     gain = x >= 0
     a, b, lam = params.alpha, params.beta, params.lam
@@ -65,7 +78,8 @@ def utility(x: torch.Tensor, params: CPTParams, *, eps: float = UTILITY_EPS) -> 
 
 
 def inverse_utility(v: torch.Tensor, params: CPTParams) -> torch.Tensor:
-    """Elementwise ``u^{-1}(v)``: ``v^(1/alpha)`` for ``v >= 0``, ``-(-v/lam)^(1/beta)`` else.
+    """Elementwise inverse of :func:`utility`: ``ref + v^(1/alpha)`` for ``v >= 0``,
+    ``ref - (-v/lam)^(1/beta)`` else.
 
     Used for certainty equivalents. Args: ``v`` any shape; returns the same shape.
     """
@@ -76,4 +90,5 @@ def inverse_utility(v: torch.Tensor, params: CPTParams) -> torch.Tensor:
     one = torch.ones_like(v)
     pos = torch.where(gain, v, one).pow(1.0 / params.alpha)
     neg = -(torch.where(gain, one, -v) / params.lam).pow(1.0 / params.beta)
-    return torch.where(gain, pos, neg)
+    out = torch.where(gain, pos, neg)
+    return out + params.ref if has_ref(params) else out

@@ -10,7 +10,7 @@ import torch
 from cptmarl.agents.risk import AgentRisk
 from cptmarl.errors import UserError
 
-_CPT_KEYS = ("alpha", "beta", "lam", "gamma", "delta", "weighting")
+_CPT_KEYS = ("alpha", "beta", "lam", "gamma", "delta", "weighting", "ref")
 _CONST_KEYS = ("w_plus_const", "w_minus_const")
 
 
