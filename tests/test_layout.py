@@ -1,6 +1,7 @@
 """The package's dependency direction: cli -> commands -> reproduction -> training -> agents -> cpt.
 
-``envs`` stands beside the learning stack (training builds envs; envs know nothing of learning).
+``envs`` stands beside the learning stack (training builds envs; envs know nothing of learning),
+and so does ``theory`` (optimal CPT behaviour computed from ``cpt`` alone).
 Every ``cptmarl.*`` import in a module, top-level or inside a function, must point down or
 sideways into a layer that the module's layer may use.
 """
@@ -18,10 +19,11 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "cptmarl"
 ALLOWED = {
     "cpt": set(),
     "envs": {"cpt"},
+    "theory": {"cpt"},
     "agents": {"cpt"},
-    "training": {"agents", "cpt", "envs"},
-    "reproduction": {"training", "agents", "cpt", "envs"},
-    "commands": {"reproduction", "training", "agents", "cpt", "envs"},
+    "training": {"agents", "cpt", "envs", "theory"},
+    "reproduction": {"training", "agents", "cpt", "envs", "theory"},
+    "commands": {"reproduction", "training", "agents", "cpt", "envs", "theory"},
     "cli": {"commands"},
     "experiments": {"training"},  # deprecated aliases of the 0.1 layout
 }
