@@ -18,7 +18,7 @@ from cptmarl.errors import UserError
 
 torch.set_num_threads(1)
 
-SMALL = {"auction": {}, "tag": {"max_steps": 4}, "spread": {"max_steps": 4}}
+SMALL = {"auction": {}, "tag": {"max_steps": 4}, "spread": {"max_steps": 4}, "lottery": {}}
 
 
 def _actions(env, gen):
@@ -42,7 +42,7 @@ def _same(a, b):
 
 
 def test_env_names_and_options():
-    assert set(ENV_NAMES) == {"auction", "tag", "spread"}
+    assert set(ENV_NAMES) == {"auction", "tag", "spread", "lottery"}
     assert env_options("auction") == {"n_bidders": 6, "v_max": 100.0, "mode": "competitive"}
     assert env_options("tag")["num_predators"] == 1 and env_options("tag")["num_prey"] == 1
     assert env_options("tag")["num_obstacles"] == 2 and env_options("tag")["max_steps"] == 100
@@ -54,7 +54,7 @@ def test_env_names_and_options():
 @pytest.mark.parametrize(
     ("name", "kwargs", "match"),
     [
-        ("nope", {}, "unknown env 'nope'; available: auction, tag, spread"),
+        ("nope", {}, "unknown env 'nope'; available: auction, tag, spread, lottery"),
         ("auction", {"n_bidders": 0}, "n_bidders must be an integer >= 2, got 0"),
         ("auction", {"v_max": -1.0}, "v_max must be a finite number > 0.0, got -1.0"),
         ("auction", {"mode": "greedy"}, "mode must be one of 'competitive', 'cooperative'"),
@@ -68,6 +68,11 @@ def test_env_names_and_options():
         ("spread", {"d_cov": float("nan")}, "d_cov must be a finite number"),
         ("spread", {"n_landmarks": 0}, "n_landmarks must be an integer >= 1"),
         ("spread", {"colour": 1}, "unknown option.*'colour'.*for env 'spread'"),
+        ("lottery", {"cases": ["gain_high", "jackpot"]}, "unknown lottery case 'jackpot'"),
+        ("lottery", {"cases": []}, "cases must be a non-empty list"),
+        ("lottery", {"cases": "mixed"}, "cases must be a non-empty list"),
+        ("lottery", {"cases": ["mixed", "mixed"]}, "must not repeat"),
+        ("lottery", {"p": 0.5}, "unknown option.*'p'.*allowed: cases"),
     ],
 )
 def test_bad_configuration_raises_user_error(name, kwargs, match):
@@ -134,6 +139,7 @@ def test_shapes_dtypes_cpu(name, num_envs):
         "auction": {"winning_bid", "winner_surplus"},
         "tag": {"tags"},
         "spread": {"covered_landmarks", "collisions"},
+        "lottery": {"exposure_gain_high", "exposure_mixed"},
     }[name]
     assert expected <= set(info["metrics"])
     if name == "auction":
@@ -200,8 +206,9 @@ def test_global_rng_is_never_used(name):
 
 @pytest.mark.parametrize("name", ENV_NAMES)
 def test_unseeded_envs_differ(name):
-    a = make_env(name, 4, **SMALL[name]).reset()
-    b = make_env(name, 4, **SMALL[name]).reset()
+    # (a rollout, not only the first observation: the lottery's observations are constant)
+    a = _rollout(make_env(name, 4, **SMALL[name]), 2)
+    b = _rollout(make_env(name, 4, **SMALL[name]), 2)
     assert not _same(a, b)
 
 

@@ -1,4 +1,5 @@
-"""Batched multi-agent environments: the first-price auction, Simple Tag and Simple Spread.
+"""Batched multi-agent environments: the first-price auction, Simple Tag, Simple Spread and the
+risky-choice lottery.
 
 Use :func:`make_env`; ``env_options(name)`` lists an env's options with their defaults.
 """
@@ -12,10 +13,11 @@ import torch
 
 from cptmarl.envs.auction import AuctionConfig
 from cptmarl.envs.base import MultiAgentEnv, check_actions
+from cptmarl.envs.lottery import LotteryConfig
 from cptmarl.errors import UserError
 
 #: The names :func:`make_env` accepts.
-ENV_NAMES: tuple[str, ...] = ("auction", "tag", "spread")
+ENV_NAMES: tuple[str, ...] = ("auction", "tag", "spread", "lottery")
 
 
 def _mpe_configs() -> dict[str, type]:
@@ -30,6 +32,8 @@ def env_config_class(name: str) -> type:
     _check_name(name)
     if name == "auction":
         return AuctionConfig
+    if name == "lottery":
+        return LotteryConfig
     return _mpe_configs()[name]
 
 
@@ -62,6 +66,11 @@ def make_env(
 
         cfg = build_config(AuctionConfig, kwargs, name)
         return FirstPriceAuctionEnv(num_envs, device, seed, cfg)
+    if name == "lottery":
+        from cptmarl.envs._util import build_config
+        from cptmarl.envs.lottery import LotteryEnv
+
+        return LotteryEnv(num_envs, device, seed, build_config(LotteryConfig, kwargs, name))
     if name == "tag":
         from cptmarl.envs.tag import make_tag
 
@@ -81,6 +90,7 @@ def __getattr__(name: str) -> Any:
 __all__ = [
     "ENV_NAMES",
     "AuctionConfig",
+    "LotteryConfig",
     "SpreadConfig",
     "TagConfig",
     "MultiAgentEnv",
