@@ -176,3 +176,28 @@ def test_pettingzoo_lottery_rules_and_adapter():
     assert term.all() and set(rew[:, 4].tolist()) <= {110.0, -100.0}
     with pytest.raises(UserError, match="render_mode"):
         parallel_env(render_mode="rgb")
+
+
+def test_docs_table_is_what_the_code_prints():
+    """docs/envs.md: the lottery snippet prints exactly the documented table."""
+    import contextlib
+    import io
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "envs.md").read_text()
+    match = next(
+        m for m in re.finditer(r"```python\n(.*?)```\n", text, re.S) if "LOTTERY_CASES" in m[1]
+    )
+    lines, started = [], False
+    for line in text[match.end() :].splitlines()[1:]:
+        if line.startswith("    "):
+            started = True
+            lines.append(line[4:])
+        elif started:
+            break
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(match[1], "docs/envs.md", "exec"), {})  # noqa: S102
+    assert out.getvalue().strip().splitlines() == lines
+    assert len(lines) == 1 + len(LOTTERY_CASES)
