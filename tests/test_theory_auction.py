@@ -208,3 +208,26 @@ def test_errors():
         bayes_nash_bid([10.0], 1)
     with pytest.raises(UserError, match="v_max"):
         best_response([10.0], TK92, v_max=float("nan"))
+
+
+def test_docs_table_is_what_the_code_prints():
+    """docs/theory.md: the snippet prints exactly the documented table."""
+    import contextlib
+    import io
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "theory.md").read_text()
+    match = next(re.finditer(r"```python\n(.*?)```\n", text, re.S))
+    lines, started = [], False
+    for line in text[match.end() :].splitlines()[1:]:
+        if line.startswith("    "):
+            started = True
+            lines.append(line[4:])
+        elif started:
+            break
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(match[1], "docs/theory.md", "exec"), {})  # noqa: S102
+    assert out.getvalue().strip().splitlines() == [line.rstrip() for line in lines]
+    assert len(lines) == 10
