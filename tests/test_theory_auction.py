@@ -229,5 +229,5 @@ def test_docs_table_is_what_the_code_prints():
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
         exec(compile(match[1], "docs/theory.md", "exec"), {})  # noqa: S102
-    assert out.getvalue().strip().splitlines() == [line.rstrip() for line in lines]
+    assert out.getvalue().rstrip("\n").splitlines() == [line.rstrip() for line in lines]
     assert len(lines) == 10
