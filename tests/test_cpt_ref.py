@@ -178,6 +178,10 @@ def test_ref_stack_and_to():
     s = stack_params(ps, dtype=F64)
     assert s.ref.shape == (3, 1) and s.ref.flatten().tolist() == [0.0, 10.0, -5.0]
     assert s.to(torch.float32).ref.dtype == torch.float32
+    # all refs the float 0: the stacked ref stays the float 0 (no shift on the fast path)
+    assert stack_params([CPTParams.tk92()] * 3).ref == 0.0
+    r = torch.tensor(0.0, requires_grad=True)  # a tensor ref is stacked (gradients flow)
+    assert stack_params([CPTParams.tk92().replace(ref=r)] * 2).ref.shape == (2, 1)
 
 
 def test_gradcheck_through_ref():

@@ -342,7 +342,8 @@ def stack_params(
         device: tensor device.
 
     Returns:
-        A :class:`CPTParams` with tensor fields of shape ``[G] + [1] * trailing_dims``.
+        A :class:`CPTParams` with tensor fields of shape ``[G] + [1] * trailing_dims``; ``ref``
+        stays the float 0.0 when every set's ``ref`` is the float 0.0 (nothing to shift).
     """
     if len(params) == 0:
         raise UserError("stack_params needs at least one CPTParams")
@@ -374,7 +375,8 @@ def stack_params(
         lam=col("lam"),
         gamma=col("gamma"),
         delta=col("delta"),
-        ref=col("ref"),
+        # every ref a float 0: keep the float (the estimator's fast path skips the shift)
+        ref=0.0 if all(not _is_tensor(p.ref) and p.ref == 0.0 for p in params) else col("ref"),
         weighting=first.weighting,
         pwl_gain=first.pwl_gain,
         pwl_loss=first.pwl_loss,
