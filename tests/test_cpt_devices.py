@@ -37,6 +37,10 @@ def test_float32_matches_float64_masked_and_stacked():
     got = cpt_estimate(x64.float(), stack_params(ps, dtype=torch.float32), mask=mask)
     assert got.dtype == torch.float32
     assert torch.allclose(got.double(), ref, rtol=1e-5, atol=1e-5)
+    shifted = [p.replace(ref=r) for p, r in zip(ps, (3.0, -2.5, 0.0, 7.0), strict=True)]
+    ref = cpt_estimate(x64, stack_params(shifted, dtype=torch.float64), mask=mask)
+    got = cpt_estimate(x64.float(), stack_params(shifted, dtype=torch.float32), mask=mask)
+    assert torch.allclose(got.double(), ref, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.cuda
@@ -47,7 +51,8 @@ def test_cuda_matches_cpu(dtype):
     x = (torch.randn(6, 513, generator=gen, dtype=dtype) * 10).round(decimals=1)
     mask = torch.rand(6, 513, generator=gen) < 0.7
     mask[0] = False
-    p = stack_params([PARAMS[i % 2] for i in range(6)], dtype=dtype)
+    # (with a reference point per row: ref = -2 .. 3, a [6, 1] tensor moved to the device)
+    p = stack_params([PARAMS[i % 2].replace(ref=i - 2.0) for i in range(6)], dtype=dtype)
     cpu = cpt_estimate_parts(x, p, mask=mask)
     xc = x.cuda().requires_grad_(True)
     pc = p.to("cuda")

@@ -137,6 +137,7 @@ def test_ref_shift_identity():
         )
         t = torch.tensor(xs, dtype=F64)
         assert torch.equal(utility(t, pr), utility(t - ref, p))
+        assert close(float(cpt_estimate(t, pr)), float(cpt_estimate(t - ref, p)), 1e-13)
         assert torch.allclose(inverse_utility(utility(t, pr), pr), t, rtol=1e-12)
 
 
