@@ -132,6 +132,15 @@ def test_crra_best_response(r):
     assert torch.allclose(br.bid, n * v / (n + r), atol=1e-7, rtol=0)
 
 
+def test_best_response_under_inference_mode_and_no_grad():
+    want = best_response([40.0], TK92).bid
+    with torch.inference_mode():
+        assert torch.equal(best_response(torch.tensor([40.0]), TK92).bid, want)
+    with torch.no_grad():
+        assert torch.equal(best_response([40.0], TK92).bid, want)
+    assert not want.requires_grad
+
+
 def test_bid_cpt_value_and_win_probability():
     assert float(win_probability(25.0, 1, 0.5)) == 0.5
     assert float(win_probability(60.0, 3, 0.5)) == 1.0

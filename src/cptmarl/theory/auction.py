@@ -157,7 +157,25 @@ def best_response(
     _check_count("bisections", bisections, 0)
     slope = n_opponents / (n_opponents + 1) if opponent_slope is None else opponent_slope
     _check_positive("opponent_slope", slope)
-    v = _values(values, v_max)
+    # the bisection below needs autograd, also when called under no_grad / inference_mode
+    with torch.inference_mode(False), torch.enable_grad():
+        v = _values(values, v_max).clone()
+        return _best_response(
+            v, params, n_opponents, slope, v_max, grid, candidates, refine_rounds, bisections
+        )
+
+
+def _best_response(
+    v: torch.Tensor,
+    params: CPTParams,
+    n_opponents: int,
+    slope: float,
+    v_max: float,
+    grid: int,
+    candidates: int,
+    refine_rounds: int,
+    bisections: int,
+) -> BestResponse:
     shape = v.shape
     v = v.reshape(-1)
 
@@ -196,9 +214,8 @@ def best_response(
     # equal to rounding there); bisecting on the sign of dC/db (exact to full precision, from
     # autograd) can. It also converges onto a kink (e.g. where v - b = ref) or an endpoint.
     for _ in range(bisections):
-        mid = (0.5 * (lo + up)).requires_grad_(True)
-        with torch.enable_grad():
-            (slope_b,) = torch.autograd.grad(value_of(mid).sum(), mid)
+        mid = (0.5 * (lo + up)).detach().requires_grad_(True)
+        (slope_b,) = torch.autograd.grad(value_of(mid).sum(), mid)
         rising = slope_b > 0
         lo = torch.where(rising, mid.detach(), lo)
         up = torch.where(rising, up, mid.detach())
@@ -209,8 +226,8 @@ def best_response(
         best_b = torch.where(keep, b_bis, best_b)
         best_val = torch.where(keep, v_bis, best_val)
     pick = best_val.argmax(dim=1, keepdim=True)  # first maximum: the lowest candidate bid
-    bid = best_b.gather(1, pick).squeeze(1)
-    value = best_val.gather(1, pick).squeeze(1)
+    bid = best_b.gather(1, pick).squeeze(1).detach()
+    value = best_val.gather(1, pick).squeeze(1).detach()
     win = win_probability(bid, n_opponents, slope, v_max)
     return BestResponse(bid.reshape(shape), value.reshape(shape), win.reshape(shape))
 
