@@ -209,3 +209,12 @@ def test_pwl_agents_must_share_their_lists():
     ]
     with pytest.raises(UserError, match="must share pwl_gain and pwl_loss"):
         Trainer(auction(variant="cpt", agents=agents))
+
+
+def test_reference_point_reaches_the_learner():
+    agents = [{**TK92, "ref": 10.0}, {"policy": "bne"}]
+    t = Trainer(auction(agents=agents))
+    ref = t.setup.learner.profiles.params.ref
+    assert torch.equal(ref.view(-1), torch.tensor([10.0, 0.0]))
+    t.run_iteration()
+    assert Trainer(auction()).setup.learner.profiles.params.ref == 0.0  # fast path kept

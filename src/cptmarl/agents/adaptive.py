@@ -54,6 +54,7 @@ class AdaptiveParams(nn.Module):
         self.pwl = {"pwl_gain": initial.pwl_gain, "pwl_loss": initial.pwl_loss}
         names = ("alpha", "lam") if initial.weighting == "pwl" else tuple(BOUNDS)
         self.register_buffer("beta", initial.beta.detach().clone())
+        self.ref = initial.ref  # the reference point does not adapt (a float or [S, N, 1])
         self.register_buffer("mask", is_cpt.unsqueeze(-1).clone())
         self.register_buffer("prev_bellman_gap", torch.full_like(initial.alpha, float("nan")))
         self.raw = nn.ParameterDict()
@@ -75,6 +76,7 @@ class AdaptiveParams(nn.Module):
         return CPTParams(
             alpha=self.value("alpha"),
             beta=self.beta,
+            ref=self.ref,
             lam=self.value("lam"),
             gamma=self.value("gamma"),
             delta=self.value("delta"),

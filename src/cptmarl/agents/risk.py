@@ -185,6 +185,8 @@ def build_profiles(
         lam=field("lam", 1.0),
         gamma=field("gamma", NEUTRAL_WEIGHT_PARAM),
         delta=field("delta", NEUTRAL_WEIGHT_PARAM),
+        # a float 0 when no agent moves its reference point: the estimator then skips the shift
+        ref=field("ref", 0.0) if any(r.params and float(r.params.ref) for r in risks) else 0.0,
         weighting=weighting,
         **pwl,
     )

@@ -154,7 +154,9 @@ def t3_equilibrium(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
         values, bids = _bids(run, agent)
         per_agent.append(_mean_abs(bids, equilibrium_curve(run, agent, values), v_max(run)))
     worst = np.max(per_agent, axis=0)  # per seed, the worse of the two bidders
-    return [stats.bootstrap(worst)], f"per-seed max over bidders of mean |bid - b(v)| / v_max {_fmt(worst)}"
+    return [
+        stats.bootstrap(worst)
+    ], f"per-seed max over bidders of mean |bid - b(v)| / v_max {_fmt(worst)}"
 
 
 def t4_fourfold(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
