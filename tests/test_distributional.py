@@ -89,19 +89,30 @@ def auction(**kw):
     return load_config(base)
 
 
-@pytest.mark.parametrize("critic_input", ["own", "central"])
-def test_fixed_agent_never_learns_and_follows_its_rule(critic_input):
-    t = Trainer(auction(critic_input=critic_input))
+@pytest.mark.parametrize(
+    "changes",
+    [
+        {"critic_input": "own"},
+        {"critic_input": "central"},
+        {"variant": "cpt"},
+        {"variant": "maddpg", "agents": ["neutral", {"policy": "bne"}]},
+    ],
+)
+def test_fixed_agent_never_learns_and_follows_its_rule(changes):
+    t = Trainer(auction(**changes))
     learner = t.setup.learner
     before = {k: v.clone() for k, v in learner.critic.state_dict().items()}
     actor_before = {k: v.clone() for k, v in learner.actor.state_dict().items()}
     for _ in range(3):
         t.run_iteration()
-    for k, v in learner.critic.state_dict().items():  # group 1 = the fixed bidder
-        assert torch.equal(v[1], before[k][1]), k
+    if learner.spec.variant == "distributional":  # networks for the learner only
+        assert learner.G == 1 and learner.critic.weights[0].shape[0] == 1
+    else:  # every agent has networks; group 1 (the fixed bidder) must not move
+        for net, old in ((learner.critic, before), (learner.actor, actor_before)):
+            for k, v in net.state_dict().items():
+                assert torch.equal(v[1], old[k][1]), k
+    for k, v in learner.critic.state_dict().items():  # the learner's do move
         assert not torch.equal(v[0], before[k][0]), k
-    for k, v in learner.actor.state_dict().items():
-        assert torch.equal(v[1], actor_before[k][1]), k
     obs = torch.tensor([0.0, 0.3, 0.9]).view(1, 1, 3, 1).expand(1, 2, 3, 1)
     actions = learner.act(obs, sigma=0.5, generators=t.noise_gens)
     bids = (actions[0, 1, :, 0] + 1) * 50  # bne with 2 bidders: v / 2

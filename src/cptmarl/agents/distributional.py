@@ -25,6 +25,7 @@ import torch
 from cptmarl.agents.maddpg import CPTMADDPG, frozen
 from cptmarl.agents.replay import Batch
 from cptmarl.cpt import CPTParams, cpt_estimate
+from cptmarl.cpt.params import NUMERIC_FIELDS
 
 
 def quantile_levels(n_quantiles: int, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -121,9 +122,17 @@ def atoms_value(atoms: torch.Tensor, params: CPTParams, is_cpt: torch.Tensor) ->
 
 class DistributionalCPTMADDPG(CPTMADDPG):
     """The ``distributional`` variant; same interface as :class:`CPTMADDPG` (``act``,
-    ``update``, ``state_dict``), with quantile critics of ``spec.n_quantiles`` atoms."""
+    ``update``, ``state_dict``), with quantile critics of ``spec.n_quantiles`` atoms.
+
+    Only learning agents own networks (``L`` of the ``N`` agents): a fixed-policy agent's
+    action comes from its rule, and no critic here needs another agent's critic, so stacking
+    networks for fixed agents would only cost time (5 of 6 with five fixed bidders).
+    """
 
     variants = ("distributional",)
+
+    def _network_agents(self) -> list[int]:
+        return [i for i in range(self.N) if i not in self.fixed]
 
     def _critic_shape(self) -> tuple[int, int]:
         spec = self.spec
@@ -133,29 +142,43 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             width = sum(spec.obs_dims) + sum(spec.action_dims)
         return width, spec.n_quantiles
 
+    def _learners(self, x: torch.Tensor) -> torch.Tensor:
+        """Rows of the learning agents along dim 1 (``[S, N, ...]`` -> ``[S, L, ...]``)."""
+        return x if self.net_index is None else x.index_select(1, self.net_index)
+
+    def _per_agent(self, x: torch.Tensor) -> torch.Tensor:
+        """``[S, L]`` learner statistics -> ``[S, N]`` (zeros for fixed agents)."""
+        if self.net_index is None:
+            return x
+        return x.new_zeros(self.S, self.N).index_copy(1, self.net_index, x)
+
     def _atoms(self, critic, obs: torch.Tensor, own: torch.Tensor, others: torch.Tensor):
-        """Atoms ``[S, N, B, M]`` of every agent's critic.
+        """Atoms ``[S, L, B, M]`` of every learner's critic.
 
         obs: ``[S, N, B, D]`` padded observations; own: ``[S, N, B, A]`` the action each agent
-        is evaluated at; others: ``[S, N, B, A]`` the actions of everyone (for the central
-        critic, in which agent ``i``'s own slot is replaced by ``own[:, i]``).
+        is evaluated at; others: ``[S, N, B, A]`` everyone's actions (for the central critic,
+        in which agent ``i``'s own slot is replaced by ``own[:, i]``).
         """
         S, N, B, _ = obs.shape
         if self.spec.critic_input == "own":
-            inp = torch.cat([obs, own], dim=-1).reshape(self.G, B, -1)
-            return critic(inp).view(S, N, B, -1)
+            inp = torch.cat([self._learners(obs), self._learners(own)], dim=-1)
+            return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self.spec.n_quantiles)
         x = self._joint(obs.transpose(1, 2), self.obs_index)  # [S, B, Dx]
+        own_slot = self._learners(self.own_slot.expand(1, N, 1, N, 1))  # [1, L, 1, N, 1]
         mixed = torch.where(
-            self.own_slot, own.transpose(1, 2).unsqueeze(1), others.transpose(1, 2).unsqueeze(1)
-        )  # [S, N(i), B, N, A]
-        return self._critic_values(critic, x, self._joint(mixed, self.act_index))
+            own_slot, own.transpose(1, 2).unsqueeze(1), others.transpose(1, 2).unsqueeze(1)
+        )  # [S, L, B, N, A]
+        a_joint = self._joint(mixed, self.act_index)
+        inp = torch.cat([x.unsqueeze(1).expand(-1, a_joint.shape[1], -1, -1), a_joint], dim=-1)
+        return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self.spec.n_quantiles)
 
     def update(self, batch: Batch) -> dict[str, torch.Tensor]:
         """One quantile-critic step, one actor step and a Polyak update for every network.
 
         Returns device tensors: ``critic_loss``, ``actor_loss`` (minus the CPT value or mean of
         the predicted distribution at the actor's action), ``phi`` (the same CPT value, for
-        logging), ``scale`` (ones) and ``clipped`` (zero); all ``[S, N]`` except ``clipped``.
+        logging), ``scale`` (ones) and ``clipped`` (zero); all ``[S, N]`` (0 for fixed agents)
+        except ``clipped``.
         """
         spec = self.spec
         obs, actions = batch.obs.transpose(1, 2), batch.actions.transpose(1, 2)
@@ -164,26 +187,37 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             next_obs = batch.next_obs.transpose(1, 2)
             a_next = self._policy(self.target_actor, next_obs)
             z_next = self._atoms(self.target_critic, next_obs, a_next, a_next)
-            rewards = batch.rewards.transpose(1, 2).unsqueeze(-1)  # [S, N, B, 1]
+            rewards = self._learners(batch.rewards.transpose(1, 2)).unsqueeze(-1)  # [S, L, B, 1]
             not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
-            target = rewards + spec.gamma * not_done * z_next  # [S, N, B, M]
+            target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
         z = self._atoms(self.critic, obs, actions, actions)
-        loss = quantile_huber_loss(z, target, taus, spec.huber_kappa)  # [S, N, B]
-        critic_loss = self._masked(loss.mean(-1))
+        critic_loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)  # [S, L]
         self._optimise(self.critic_opt, self.critic, critic_loss)
 
         mu = self._policy(self.actor, obs)
         with frozen(self.critic):
             z_pi = self._atoms(self.critic, obs, mu, actions)
-        value = atoms_value(z_pi, self.profiles.params, self.profiles.is_cpt).mean(-1)  # [S, N]
-        actor_loss = self._masked(-value)
+        value = atoms_value(z_pi, self._learner_params(), self._learners(self.profiles.is_cpt))
+        actor_loss = -value.mean(-1)  # [S, L]
         self._optimise(self.actor_opt, self.actor, actor_loss)
         self._track_targets()
-        zeros = torch.zeros((), dtype=torch.long, device=self.device)
+        value = self._per_agent(value.detach().mean(-1))
         return {
-            "critic_loss": critic_loss.detach(),
-            "actor_loss": actor_loss.detach(),
-            "phi": value.detach(),
+            "critic_loss": self._per_agent(critic_loss.detach()),
+            "actor_loss": self._per_agent(actor_loss.detach()),
+            "phi": value,
             "scale": torch.ones_like(value),
-            "clipped": zeros,
+            "clipped": torch.zeros((), dtype=torch.long, device=self.device),
         }
+
+    def _learner_params(self) -> CPTParams:
+        """The learners' rows of the stacked CPT parameters (tensor fields ``[S, L, 1]``)."""
+        p = self.profiles.params
+        if self.net_index is None:
+            return p
+        rows = {
+            f: self._learners(getattr(p, f))
+            for f in NUMERIC_FIELDS
+            if isinstance(getattr(p, f), torch.Tensor)
+        }
+        return p.replace(validate=False, **rows)

@@ -107,6 +107,11 @@ class CPTMADDPG:
         """Input and output width of each critic: Q_i(x, a_1..a_N), one number."""
         return sum(self.spec.obs_dims) + sum(self.spec.action_dims), 1
 
+    def _network_agents(self) -> list[int]:
+        """Agents that own an actor and a critic. Here every agent: the update's formulas run
+        over all ``N`` agents, and fixed agents' losses are masked out instead."""
+        return list(range(self.N))
+
     def __init__(
         self,
         spec: LearnerSpec,
@@ -119,13 +124,19 @@ class CPTMADDPG:
             raise ValueError(f"unknown variant {spec.variant!r}; choose one of {self.variants}")
         self.spec, self.profiles, self.device = spec, profiles, torch.device(device)
         S, N = spec.n_seeds, spec.n_agents
-        self.S, self.N, self.G = S, N, S * N
+        self.S, self.N = S, N
         self.D, self.A = max(spec.obs_dims), max(spec.action_dims)
         self.obs_index = _joint_index(spec.obs_dims, self.D, self.device)
         self.act_index = _joint_index(spec.action_dims, self.A, self.device)
         self.fixed = dict(fixed or {})
         if any(not 0 <= i < N for i in self.fixed):
             raise ValueError(f"fixed-policy agents {sorted(self.fixed)} outside 0..{N - 1}")
+        owners = self._network_agents()
+        # Which agents' rows the stacked networks hold (None: all of them, in order).
+        self.net_index = (
+            None if owners == list(range(N)) else torch.tensor(owners, device=self.device)
+        )
+        self.G = S * len(owners)  # stacked networks
         # [S, N] float: 1 for agents that learn (losses of fixed agents are masked out).
         learns = torch.ones(S, N, device=self.device)
         learns[:, list(self.fixed)] = 0.0
@@ -167,7 +178,7 @@ class CPTMADDPG:
         With ``sigma > 0`` adds Gaussian noise drawn from ``generators[s]`` for seed ``s``.
         """
         S, N, E, _ = obs.shape
-        a = self.actor(obs.reshape(self.G, E, self.D)).view(S, N, E, self.A)
+        a = self._actor_actions(self.actor, obs)
         if sigma > 0:
             noise = torch.stack(
                 [torch.randn(N, E, self.A, generator=g, device=self.device) for g in generators]
@@ -187,10 +198,19 @@ class CPTMADDPG:
     def _policy(self, actor: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
         """Noise-free actions ``[S, N, B, A]`` of ``actor`` (fixed agents: their rule) for
         padded per-agent observations ``[S, N, B, D]``."""
-        S, N, B, _ = obs.shape
-        a = actor(obs.reshape(self.G, B, self.D)).view(S, N, B, self.A)
-        a = a * self.action_mask.view(1, N, 1, self.A)
+        a = self._actor_actions(actor, obs) * self.action_mask.view(1, self.N, 1, self.A)
         return self._with_fixed(a, obs)
+
+    def _actor_actions(self, actor: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
+        """Raw outputs ``[S, N, B, A]`` of ``actor`` for padded observations ``[S, N, B, D]``
+        (zero rows for agents without networks)."""
+        S, N, B, _ = obs.shape
+        idx = self.net_index
+        x = obs if idx is None else obs.index_select(1, idx)
+        a = actor(x.reshape(self.G, B, self.D)).view(S, -1, B, self.A)
+        if idx is None:
+            return a
+        return a.new_zeros(S, N, B, self.A).index_copy(1, idx, a)
 
     def _masked(self, loss: torch.Tensor) -> torch.Tensor:
         """``[S, N]`` per-agent losses with fixed agents' entries zeroed (no gradient)."""

@@ -1,4 +1,4 @@
-"""Figures 1-7 of the paper, drawn from the runs' own metrics (PNG and PDF).
+"""Figures 1-7 of the paper and our theory figures 8-9, drawn from the runs' own outputs.
 
 Each curve is the mean over seeds with a shaded 95% bootstrap band (:func:`stats.band`).
 ``make_figure(fig_id, runs, out_dir)`` returns the written paths and a note (empty if complete).
@@ -28,6 +28,8 @@ FIGURE_FILES = {
     "fig5": "fig5_auction_bids",
     "fig6": "fig6_auction_rewards",
     "fig7": "fig7_spread_final_frames",
+    "fig8": "fig8_theory_bid_functions",
+    "fig9": "fig9_fourfold_pattern",
 }
 LABELS = {
     "tag-baseline": "baseline",
@@ -258,6 +260,82 @@ def _fig7(runs, out_dir):
     return _save(fig, out_dir, "fig7"), note
 
 
+# --------------------------------------------------------------------------- theory (ours)
+#: fig8 panels: (preset, title, range of its check); every panel spans the whole value grid.
+THEORY_PANELS = (
+    ("theory-br-cpt", "TK92 vs 1 Bayes-Nash bidder (T2)"),
+    ("theory-br6-cpt", "TK92 vs 5 Bayes-Nash bidders (T2)"),
+    ("theory-sym-cpt", "2 TK92 bidders, self-play (T3)"),
+    ("theory-br-cpt-ref10", "TK92, reference point 10, vs 1 Bayes-Nash (T5)"),
+    ("theory-br-neutral", "neutral vs 1 Bayes-Nash (T1')"),
+    ("theory-sym-neutral", "2 neutral bidders, self-play (T1')"),
+)
+
+
+def _theory_curve(run: RunData, agent: str, values: np.ndarray) -> tuple[np.ndarray, str]:
+    from cptmarl.reproduction import theory_checks as tc
+
+    if run.name.startswith("theory-sym"):
+        return tc.equilibrium_curve(run, agent, values), "symmetric CPT equilibrium b(v)"
+    label = "best response" if tc.agent_params(run, agent) is not None else "Bayes-Nash = BR"
+    return tc.best_response_curve(run, agent, values), label
+
+
+def _fig8(runs, out_dir):
+    from cptmarl.reproduction import theory_checks as tc
+
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8))
+    note = []
+    for ax, (preset, title) in zip(axes.ravel(), THEORY_PANELS, strict=True):
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("value v")
+        ax.set_ylabel("bid")
+        ax.grid(alpha=0.3)
+        run = runs.get(preset)
+        if run is None or run.bids is None:
+            note.append(f"{preset} not run")
+            continue
+        values = run.bids["value"]
+        agent = tc.learners(run)[0]
+        _curve(ax, values, run.bids[agent], f"learned ({agent}, n={len(run.seeds)})", COLORS[1])
+        curve, label = _theory_curve(run, agent, values)
+        ax.plot(values, curve, "k-", lw=1.2, label=f"theory: {label}")
+        ax.plot(values, tc.bne_curve(run, values), "k:", lw=1.0, label="Bayes-Nash (N-1)v/N")
+        lo, hi = tc.RANGES[preset]
+        ax.axvspan(lo, hi, color="0.85", alpha=0.5, lw=0, label="checked range")
+        _legend(ax)
+    fig.suptitle(
+        "Figure 8 (ours) - learned vs theoretical bid functions (mean, 95% band over seeds)"
+    )
+    return _save(fig, out_dir, "fig8"), "; ".join(note)
+
+
+def _fig9(runs, out_dir):
+    fig, ax = plt.subplots(figsize=(8, 4))
+    run = runs.get("theory-fourfold")
+    note = ""
+    if run is None or run.lottery is None:
+        note = "theory-fourfold not run"
+    else:
+        cases = list(next(iter(run.lottery.values())))
+        x = np.arange(len(cases))
+        learned = np.array([[run.lottery[s][c][0] for c in cases] for s in sorted(run.lottery)])
+        cpt = [run.lottery[min(run.lottery)][c][1] for c in cases]
+        ev = [run.lottery[min(run.lottery)][c][2] for c in cases]
+        for row in learned:
+            ax.plot(x, row, "o", color=COLORS[1], alpha=0.35, ms=4)
+        ax.plot(x, learned.mean(0), "o", color=COLORS[1], ms=8, label="learned (mean; dots: seeds)")
+        ax.plot(x, cpt, "k^", ms=9, label="CPT optimum")
+        ax.plot(x, ev, "ks", ms=8, mfc="none", label="expected-value optimum")
+        ax.set_xticks(x, cases)
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_ylabel("exposure θ to the risky prospect")
+    ax.grid(alpha=0.3)
+    _legend(ax)
+    ax.set_title("Figure 9 (ours) - the fourfold pattern, learned by TK92 agents", fontsize=10)
+    return _save(fig, out_dir, "fig9"), note
+
+
 _MAKERS = {
     "fig1": _fig1,
     "fig2": _fig2,
@@ -266,6 +344,8 @@ _MAKERS = {
     "fig5": _fig5,
     "fig6": _fig6,
     "fig7": _fig7,
+    "fig8": _fig8,
+    "fig9": _fig9,
 }
 
 

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cptmarl.reproduction import stats
+from cptmarl.reproduction import stats, theory_checks
 from cptmarl.reproduction.stats import Estimate, RunData
 
 NOT_RUN = "not run"
@@ -580,6 +580,7 @@ def _build() -> list[Finding]:
             (_lt(BNE_TOLERANCE),),
         )
     )
+    f.extend(theory_checks.build(Finding, _gt, _lt))
     return f
 
 

@@ -42,11 +42,24 @@ EXPERIMENTS: dict[str, tuple[str, tuple[str, ...]]] = {
         "Simple Spread final frames: baseline vs extreme CPT",
         ("spread-baseline", "spread-extreme"),
     ),
+    "fig8": (
+        "Theory checks (ours): learned vs theoretical bid functions, distributional variant",
+        (
+            "theory-br-cpt",
+            "theory-br6-cpt",
+            "theory-sym-cpt",
+            "theory-br-cpt-ref10",
+            "theory-br-neutral",
+            "theory-sym-neutral",
+        ),
+    ),
+    "fig9": ("Theory check (ours): the fourfold pattern", ("theory-fourfold",)),
 }
 #: Runs whose evaluation renders final frames (Figure 7).
 RENDERED = ("spread-baseline", "spread-extreme")
 
-# Profiles: overrides applied over every preset, by kind of run ("all" first, then the kind).
+# Profiles: overrides applied over every preset, by kind of run ("all" first, then the kind;
+# theory presets, ours, get only the "theory" overrides: their budgets are part of the check).
 # quick: the whole reproduction in <= 10 minutes on 2 CPU cores; paper: the preset budgets
 # (the authors'); tiny: seconds, for the CI smoke test. Same code path for all three.
 PROFILES: dict[str, dict[str, Any]] = {
@@ -76,6 +89,8 @@ PROFILES: dict[str, dict[str, Any]] = {
             "mpe": {"env_kwargs": {"max_steps": 25}},
             "dynamic": {"iterations": 80, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
             "auction": {"iterations": 80},
+            # theory presets carry budgets of their own; "all" does not apply to them
+            "theory": {"iterations": 40, "updates_per_iteration": 25},
         },
     },
     "tiny": {
@@ -96,6 +111,17 @@ PROFILES: dict[str, dict[str, Any]] = {
             },
             "mpe": {"env_kwargs": {"max_steps": 5}},
             "dynamic": {"iterations": 3, "adaptive": {"freeze_iterations": 1, "update_every": 1}},
+            "theory": {
+                "iterations": 2,
+                "num_envs": 4,
+                "steps_per_iteration": 2,
+                "updates_per_iteration": 2,
+                "batch_size": 8,
+                "buffer_size": 1000,
+                "hidden": [16, 16],
+                "n_quantiles": 8,
+                "checkpoint_every": 1,
+            },
         },
     },
 }

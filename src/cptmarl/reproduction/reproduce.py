@@ -79,7 +79,9 @@ def parse_only(text: str | Sequence[str] | None) -> list[str]:
     return [f for f in EXPERIMENTS if f in out]
 
 
-def run_kind(mapping: dict[str, Any]) -> list[str]:
+def run_kind(mapping: dict[str, Any], preset: str = "") -> list[str]:
+    if preset.startswith("theory-"):
+        return ["theory"]
     kinds = ["all"]
     if mapping.get("env") in ("tag", "spread"):
         kinds.append("mpe")
@@ -96,7 +98,7 @@ def run_mapping(preset: str, profile: str, seeds: int) -> dict[str, Any]:
         raise UserError(f"unknown profile {profile!r}; choose from {', '.join(PROFILES)}")
     mapping = presets_mod.preset_config(preset)
     overrides = PROFILES[profile]["overrides"]
-    for kind in run_kind(mapping):
+    for kind in run_kind(mapping, preset):
         if kind in overrides:
             mapping = presets_mod.merge(mapping, overrides[kind])
     mapping["seeds"] = list(range(seeds))

@@ -296,6 +296,8 @@ class RunData:
     frames: dict[int, Path] = field(default_factory=dict)
     summary: dict | None = None
     config: dict = field(default_factory=dict)
+    #: lottery runs: seed -> case -> (learned exposure, CPT optimum, EV optimum)
+    lottery: dict[int, dict[str, tuple[float, float, float]]] | None = None
 
     @property
     def agent_names(self) -> list[str]:
@@ -366,6 +368,19 @@ def read_bids(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def read_lottery(path: Path) -> dict[int, dict[str, tuple[float, float, float]]]:
+    """Read ``eval/lottery.csv``: seed -> case -> (exposure, cpt_optimal, ev_optimal)."""
+    out: dict[int, dict[str, tuple[float, float, float]]] = {}
+    with open(path, newline="", encoding="utf-8") as fh:
+        for r in csv.DictReader(fh):
+            out.setdefault(int(r["seed"]), {})[r["agent"]] = (
+                float(r["exposure"]),
+                float(r["cpt_optimal"]),
+                float(r["ev_optimal"]),
+            )
+    return out
+
+
 def load_run(run_dir: Path, name: str | None = None) -> RunData:
     """Load a finished run directory (metrics.csv, agents.json, eval/ outputs when present)."""
     run_dir = Path(run_dir)
@@ -382,6 +397,9 @@ def load_run(run_dir: Path, name: str | None = None) -> RunData:
         import yaml
 
         config = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
+    lottery = None
+    if (run_dir / "eval" / "lottery.csv").exists():
+        lottery = read_lottery(run_dir / "eval" / "lottery.csv")
     frames = {}
     render = run_dir / "eval" / "frames"
     for s in seeds:
@@ -398,4 +416,5 @@ def load_run(run_dir: Path, name: str | None = None) -> RunData:
         frames=frames,
         summary=summary,
         config=config,
+        lottery=lottery,
     )

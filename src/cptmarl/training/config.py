@@ -18,7 +18,7 @@ import yaml
 
 from cptmarl.errors import UserError
 
-ENVS = ("auction", "tag", "spread")
+ENVS = ("auction", "tag", "spread", "lottery")
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
 CRITIC_INPUTS = ("own", "central")
 #: Keys a preset may carry that describe it rather than configure training.

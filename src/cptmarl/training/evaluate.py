@@ -91,7 +91,37 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
         rows = bid_function_rows(learner, envs[0], config.seeds, names)
         atomic_write_csv(out / "bids.csv", ["seed", "agent", "value", "bid"], rows)
         summary["bids_csv"] = str(out / "bids.csv")
+    if config.env == "lottery":
+        rows = lottery_rows(learner, envs[0], config.seeds, setup.risks)
+        atomic_write_csv(out / "lottery.csv", list(rows[0]), rows)
+        summary["lottery_csv"] = str(out / "lottery.csv")
     return summary
+
+
+def lottery_rows(learner, env, seeds, risks) -> list[dict[str, Any]]:
+    """Each agent's noise-free exposure against the CPT optimum of its own parameters (the
+    expected-value optimum for a neutral agent) and the expected-value optimum."""
+    from cptmarl.envs.lottery import action_to_exposure, cpt_optimal_exposure, ev_optimal_exposure
+
+    S, N = len(seeds), env.n_agents
+    obs = torch.nn.functional.pad(torch.eye(N, device=learner.device), (0, learner.D - N))
+    obs = obs.view(1, N, 1, learner.D).expand(S, N, 1, learner.D)
+    theta = action_to_exposure(learner.act(obs, 0.0)[:, :, 0, 0]).cpu()  # [S, N]
+    rows = []
+    for i, (case, risk) in enumerate(zip(env.cases, risks, strict=True)):
+        ev = ev_optimal_exposure(case)
+        cpt = cpt_optimal_exposure(case, risk.params) if risk.is_cpt else ev
+        for j, s in enumerate(seeds):
+            rows.append(
+                {
+                    "seed": s,
+                    "agent": env.agent_names[i],
+                    "exposure": round(float(theta[j, i]), 6),
+                    "cpt_optimal": round(cpt, 6),
+                    "ev_optimal": ev,
+                }
+            )
+    return rows
 
 
 def bid_function_rows(learner, env, seeds, names) -> list[dict[str, Any]]:

@@ -1,0 +1,25 @@
+# cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
+name: theory-br-cpt-ref10
+description: 'Theory check T5: a TK92 bidder with reference point 10 (losing is a loss) learns its best response to one Bayes-Nash bidder: above v/2.'
+paper_ref:
+  table1_row: none (our theory check, not the paper's)
+  figure: fig8 (ours)
+  source: cptmarl theory check T5; the theoretical curve is computed by cptmarl.theory
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant, critic on own value and bid; 2 bidders so every value wins often enough to identify its bid'}
+env: auction
+env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
+variant: distributional
+agents: [{alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk, ref: 10.0}, {policy: bne}]
+critic_input: own
+n_quantiles: 64
+iterations: 100
+num_envs: 64
+steps_per_iteration: 8
+updates_per_iteration: 50
+batch_size: 256
+buffer_size: 50000
+lr_actor: 1.0e-3
+lr_critic: 1.0e-3
+sigma_start: 0.3
+sigma_end: 0.05
+seeds: [0, 1, 2, 3, 4]

@@ -1,0 +1,24 @@
+# cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
+name: theory-fourfold
+description: 'Theory check T4: TK92 agents choose their exposure to five lotteries (the fourfold pattern and a mixed gamble).'
+paper_ref:
+  table1_row: none (our theory check, not the paper's)
+  figure: fig9 (ours)
+  source: cptmarl theory check T4; the CPT and expected-value optima are computed by cptmarl.envs.lottery
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians', setup: 'our choice: lottery env (one agent per case, exposure theta in [0, 1] to the prospect against a sure amount), distributional variant, critic on own observation and action'}
+env: lottery
+variant: distributional
+agents: {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}
+critic_input: own
+n_quantiles: 64
+iterations: 60
+num_envs: 64
+steps_per_iteration: 4
+updates_per_iteration: 25
+batch_size: 256
+buffer_size: 20000
+lr_actor: 1.0e-3
+lr_critic: 1.0e-3
+sigma_start: 0.5
+sigma_end: 0.1
+seeds: [0, 1, 2, 3, 4]
