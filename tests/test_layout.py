@@ -21,7 +21,8 @@ ALLOWED = {
     "agents": {"cpt"},
     "training": {"agents", "cpt", "envs"},
     "reproduction": {"training", "agents", "cpt", "envs"},
-    "commands": {"reproduction", "training", "agents", "cpt", "envs"},
+    "sweeps": {"training", "agents", "cpt", "envs"},
+    "commands": {"reproduction", "sweeps", "training", "agents", "cpt", "envs"},
     "cli": {"commands"},
     "experiments": {"training"},  # deprecated aliases of the 0.1 layout
 }

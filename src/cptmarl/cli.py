@@ -15,7 +15,7 @@ from cptmarl import __version__
 from cptmarl.errors import TrainingError, UserError
 
 # Subcommand modules, in the order `--help` lists them.
-COMMAND_MODULES = ("cpt", "train", "evaluate", "presets", "reproduce")
+COMMAND_MODULES = ("cpt", "train", "evaluate", "presets", "reproduce", "sweep")
 
 
 class OneLineErrorParser(argparse.ArgumentParser):
