@@ -37,16 +37,48 @@ def register(subparsers) -> None:
         type=int,
         default=1,
         help="runs trained at once, each in its own process (default 1; e.g. the number of "
-        "cores, with OMP_NUM_THREADS=1)",
+        "cores, with OMP_NUM_THREADS=1); with --backend ray: at most this many trials at once "
+        "(default: as many as the CPUs allow)",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local: this machine (--jobs processes; default); ray: each run a Ray Tune trial "
+        "(needs the extra cptmarl[ray]; see docs/sweeps.md)",
+    )
+    parser.add_argument(
+        "--address", default=None, help="with --backend ray: join this Ray cluster (HOST:PORT)"
     )
     parser.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from cptmarl.errors import UserError
     from cptmarl.reproduction.reproduce import reproduce, verdict_counts
 
+    executor = None
+    if args.address and args.backend != "ray":
+        raise UserError("--address needs --backend ray")
+    if args.backend == "ray":
+        import functools
+
+        from cptmarl.sweeps.ray_backend import import_ray, run_calls
+
+        import_ray()
+        executor = functools.partial(
+            run_calls,
+            storage=args.out / "ray",
+            address=args.address,
+            max_concurrent=args.jobs if args.jobs > 1 else None,  # default: as CPUs allow
+        )
     result = reproduce(
-        args.out, profile=args.profile, seeds=args.seeds, only=args.only, jobs=args.jobs
+        args.out,
+        profile=args.profile,
+        seeds=args.seeds,
+        only=args.only,
+        jobs=args.jobs,
+        executor=executor,
     )
     for r in result.findings:
         print(f"{r.id:12s} {r.verdict:15s} {r.claim}")

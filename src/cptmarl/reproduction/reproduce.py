@@ -214,6 +214,23 @@ def _run_parallel(tasks: list[_Task], fns, jobs: int, log) -> list[RunRecord]:
     return [records[t.preset] for t in tasks]
 
 
+def _run_with_executor(tasks: list[_Task], fns, executor, log) -> list[RunRecord]:
+    """Run the tasks through ``executor`` (``{name: (fn, args, cpus)} -> {name: outcome}``,
+    e.g. Ray Tune: :func:`cptmarl.sweeps.ray_backend.run_calls`); failures raise at the end."""
+    calls = {t.preset: (_run_task, (t, *fns), 1) for t in tasks}
+    outcomes = executor(calls)
+    failed = {p: o.error for p, o in outcomes.items() if o.error}
+    if failed:
+        first = next(iter(failed.items()))
+        raise RuntimeError(
+            f"{len(failed)} run(s) failed, e.g. {first[0]}: {first[1]}; finished runs are kept, "
+            "run the same command again to retry the rest"
+        )
+    for t in tasks:
+        log(f"done {t.preset}")
+    return [outcomes[t.preset].value for t in tasks]
+
+
 def write_aggregates(run: stats.RunData, path: Path) -> None:
     """Per-iteration mean and 95% bootstrap band across seeds of every reward/env column."""
     cols = [c for c in run.columns if c.startswith(("reward/", "env/", "return_std/", "cpt/"))]
@@ -242,11 +259,13 @@ def reproduce(
     make_config: Callable[[dict[str, Any]], Any] | None = None,
     log: Callable[[str], None] = print,
     jobs: int = 1,
+    executor: Callable[[dict], dict] | None = None,
 ) -> Reproduction:
     """Run (or continue) a reproduction into ``out_dir``; see the module docstring.
 
     ``jobs > 1`` trains that many runs at once in separate processes (spawned; ``train_fn``,
-    ``evaluate_fn`` and ``make_config`` must then be picklable).
+    ``evaluate_fn`` and ``make_config`` must then be picklable). ``executor`` runs them
+    elsewhere instead, e.g. as Ray Tune trials (``cptmarl reproduce --backend ray``).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -300,7 +319,13 @@ def reproduce(
         tasks.append(_Task(preset, run_dir, mappings[preset], finished, resume, episodes, render))
     fns = (train_fn, evaluate_fn, make_config)
     try:
-        if jobs <= 1:
+        if executor is not None:
+            for i, t in enumerate(tasks, 1):
+                log(f"[{i}/{len(tasks)}] queue: {_action(t)} {t.preset}")
+                if not t.finished:
+                    _write_json(out_dir / "requests" / f"{t.preset}.json", t.mapping)
+            records = _run_with_executor(tasks, fns, executor, log)
+        elif jobs <= 1:
             records = []
             for i, t in enumerate(tasks, 1):
                 log(f"[{i}/{len(tasks)}] {_action(t)} {t.preset}")
