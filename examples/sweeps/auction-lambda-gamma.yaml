@@ -4,8 +4,9 @@
 #
 # Result committed under docs/sweeps/auction-lambda-gamma/ (results.csv, summary.md, heatmaps).
 # Bidders 0-2 are CPT (Table 1 auction row, lambda and gamma swept together), bidders 3-5
-# risk-neutral; the budget is the `quick` reproduction profile's auction budget (80 iterations
-# of 8 envs x 25 auctions, 25 updates x batch 128, 3 seeds), ~10 minutes on 2 shared cores.
+# risk-neutral; the budget is below the `quick` reproduction profile's auction budget (50 instead of
+# 80 iterations of 8 envs x 25 auctions, 25 updates x batch 128, 3 seeds): ~10 minutes on 2
+# shared cores for the 9 trials.
 #
 # Variant: `cpt` (CPT-scaled actor step) for now. TODO(lead): switch `variant` to the
 # distributional CPT variant once the CPT-agents issue adds it; the grid stays the same.
@@ -19,7 +20,7 @@ description: >-
 base:
   base: auction-cpt
   variant: cpt   # TODO(lead): the distributional variant
-  iterations: 80
+  iterations: 50
   num_envs: 8
   steps_per_iteration: 25
   updates_per_iteration: 25
@@ -29,7 +30,7 @@ base:
 seeds: [0, 1, 2]
 grid:
   agents[0:3].lam: [1.0, 2.25, 4.0]
-  agents[0:3].gamma: [0.4, 0.61, 0.8, 1.0]
+  agents[0:3].gamma: [0.4, 0.61, 1.0]
 metrics:
   - bid_shading/cpt
   - bid_shading/neutral

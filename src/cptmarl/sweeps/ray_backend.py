@@ -178,6 +178,8 @@ def run_calls(
         grid = tuner.fit()
         outcomes: dict[str, CallOutcome] = {}
         for result in grid:
+            if not result.config:  # never started (Tune stopped early, e.g. on Ctrl-C)
+                continue
             name = result.config["name"]
             if result.error is not None:
                 outcomes[name] = CallOutcome(error=one_line_error(result.error))
@@ -188,4 +190,5 @@ def run_calls(
                 outcomes[name] = CallOutcome(value=value)
     failed = sum(o.error is not None for o in outcomes.values())
     log(f"ray: {len(names)} trial(s) in {time.perf_counter() - t0:.1f} s, {failed} failed")
-    return {n: outcomes.get(n, CallOutcome(error="no result from Ray Tune")) for n in names}
+    missing = CallOutcome(error="not run (Ray Tune stopped early; run again to resume)")
+    return {n: outcomes.get(n, missing) for n in names}
