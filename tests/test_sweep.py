@@ -318,3 +318,10 @@ def test_reproduce_backend_ray_tiny(local_ray, tmp_path):
         assert (tmp_path / "r" / "runs" / preset / "eval" / "bids.csv").exists()
     again = reproduce(tmp_path / "r", profile="tiny", only="fig5", executor=executor, log=str)
     assert all(r.status == "kept" for r in again.records)
+
+
+def test_agent_keys_follow_a_swept_agent_count():
+    base = {"env": "auction", "agents": "tk92", **BUDGET}
+    spec = _spec({"env_kwargs.n_bidders": [2, 4], "agents[0].lam": [3.0]}, base=base)
+    assert [len(t.mapping["agents"]) for t in spec.trials] == [2, 4]
+    assert all(t.mapping["agents"][0]["lam"] == 3.0 for t in spec.trials)

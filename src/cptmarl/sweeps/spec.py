@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import itertools
+import json
 import math
 import re
 from collections.abc import Mapping
@@ -347,8 +348,16 @@ def parse_sweep(
         base["seeds"] = list(seeds)
     elif data.get("seeds") is not None:
         base["seeds"] = _seeds(data["seeds"])
-    needs_agents = any(k.field == "agents" and k.index is not None for k in grid_keys + rand_keys)
-    n_agents = n_agents_of(base) if needs_agents else 0
+    # Agent keys go last: a swept env option (env_kwargs.n_bidders) may change the agent count.
+    keys = [k for k in grid_keys + rand_keys if k.field != "agents"]
+    keys += [k for k in grid_keys + rand_keys if k.field == "agents"]
+    counts: dict[str, int] = {}
+
+    def n_agents(mapping: dict[str, Any]) -> int:
+        env = json.dumps([mapping.get("env"), mapping.get("env_kwargs")], sort_keys=True)
+        if env not in counts:
+            counts[env] = n_agents_of(mapping)
+        return counts[env]
 
     grid_values = [_values(k.text, grid[k.text]) for k in grid_keys]
     rng = np.random.default_rng(rng_seed)
@@ -361,8 +370,9 @@ def parse_sweep(
             for k in rand_keys:
                 params[k.text] = _draw(k.text, rand_params[k.text], rng)
             mapping = copy.deepcopy(base)
-            for k in grid_keys + rand_keys:
-                apply_param(mapping, k, params[k.text], n_agents)
+            for k in keys:
+                n = n_agents(mapping) if k.field == "agents" and k.index is not None else 0
+                apply_param(mapping, k, params[k.text], n)
             tname = trial_name(params, short)
             if tname in names:
                 tname = f"{tname}-{len(trials)}"
