@@ -5,8 +5,8 @@
 # Result committed under docs/sweeps/auction-lambda-gamma/ (results.csv, summary.md, heatmaps).
 # Bidders 0-2 are CPT (Table 1 auction row, lambda and gamma swept together), bidders 3-5
 # risk-neutral; the budget is below the `quick` reproduction profile's auction budget (50 instead of
-# 80 iterations of 8 envs x 25 auctions, 25 updates x batch 128, 3 seeds): ~10 minutes on 2
-# shared cores for the 9 trials.
+# 80 iterations of 8 envs x 25 auctions, 25 updates x batch 128, 3 seeds): ~8 minutes on 2
+# shared cores for the 9 trials (461 s measured, see docs/sweeps/auction-lambda-gamma/).
 #
 # Variant: `cpt` (CPT-scaled actor step) for now. TODO(lead): switch `variant` to the
 # distributional CPT variant once the CPT-agents issue adds it; the grid stays the same.
