@@ -23,7 +23,8 @@ ALLOWED = {
     "agents": {"cpt"},
     "training": {"agents", "cpt", "envs", "theory"},
     "reproduction": {"training", "agents", "cpt", "envs", "theory"},
-    "commands": {"reproduction", "training", "agents", "cpt", "envs", "theory"},
+    "sweeps": {"training", "agents", "cpt", "envs", "theory"},
+    "commands": {"reproduction", "sweeps", "training", "agents", "cpt", "envs", "theory"},
     "cli": {"commands"},
     "experiments": {"training"},  # deprecated aliases of the 0.1 layout
 }
