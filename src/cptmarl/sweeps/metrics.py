@@ -90,7 +90,9 @@ def probe(config) -> tuple[set[str], list[dict[str, Any]]]:
     trainer = Trainer(tiny)
     rows = trainer.run_iteration()
     columns = {k for k in rows[0] if k not in ("iteration", "seed")}
-    return columns, describe(trainer.setup.risks, trainer.setup.agent_names)
+    env = trainer.setup.envs[0]
+    agents = describe(trainer.setup.risks, trainer.setup.agent_names, env.obs_dims, env.action_dims)
+    return columns, agents
 
 
 def per_seed(metric: str, run_dir: Path) -> np.ndarray:
