@@ -236,3 +236,26 @@ def test_certainty_equivalent_inverts_utility(kind):
     for xs, ps in (([10.0, -10.0], [0.3, 0.7]), ([5.0, 20.0], [0.5, 0.5]), ([-1.0], [1.0])):
         ce = certainty_equivalent(xs, ps, p)
         assert close(float(utility(t64(ce), p)), cpt_value(xs, ps, p))
+
+
+# -- the reference point --------------------------------------------------------------------
+
+
+@FAST
+@given(cpt_params(), sample_lists, st.one_of(st.floats(-50.0, 50.0), st.integers(-3, 3).map(float)))
+def test_ref_estimator_equals_exact_value_and_shift(p, xs, ref):
+    """With ref: the estimator is the exact value of the empirical lottery, and equals the
+    ref-0 value of the shifted samples; the batched exact value agrees with both."""
+    from cptmarl.cpt import cpt_value_batched
+
+    pr = p.replace(ref=ref)
+    n = len(xs)
+    est = float(cpt_estimate(t64(xs), pr))
+    exact = cpt_value(xs, [1.0 / n] * n, pr)
+    scale = max(1.0, max(abs(x - ref) for x in xs))
+    assert abs(est - exact) <= 1e-9 * scale
+    assert abs(est - float(cpt_estimate(t64(xs) - ref, p))) <= 1e-9 * scale
+    batched = float(cpt_value_batched(t64(xs), torch.full((n,), 1.0 / n, dtype=F64), pr))
+    assert abs(batched - exact) <= 1e-9 * scale
+    ce = certainty_equivalent(xs, [1.0 / n] * n, pr)
+    assert min(xs) - 1e-6 * scale <= ce <= max(xs) + 1e-6 * scale
