@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from cptmarl.cli import main
+from cptmarl.envs.lottery import LOTTERY_CASES
 from cptmarl.errors import UserError
 from cptmarl.reproduction import findings as fnd
 from cptmarl.reproduction import reproduce as rp
@@ -27,12 +28,44 @@ def _agent_names(config):
         ]
     if config.env == "spread":
         return [f"agent_{i}" for i in range(kw.get("n_agents", 3))]
+    if config.env == "lottery":
+        return list(LOTTERY_CASES)
     return [f"bidder_{i}" for i in range(kw.get("n_bidders", 6))]
 
 
+def _agent_entries(config, n):
+    return config.agents if isinstance(config.agents, list | tuple) else [config.agents] * n
+
+
 def _risks(config, n):
-    agents = config.agents if isinstance(config.agents, list | tuple) else [config.agents] * n
-    return ["neutral" if a in (None, "neutral") else "cpt" for a in agents]
+    def risk(a):
+        if a in (None, "neutral"):
+            return "neutral"
+        return "fixed" if isinstance(a, dict) and "policy" in a else "cpt"
+
+    return [risk(a) for a in _agent_entries(config, n)]
+
+
+def _params(entry, risk):
+    """Theory presets give CPT mappings: record them as agents.json does."""
+    return dict(entry) if risk == "cpt" and isinstance(entry, dict) else None
+
+
+def _theory_bids(run_dir, agents, values):
+    """A perfect learner: each learning bidder bids the theory curve of its check."""
+    from cptmarl.reproduction import theory_checks as tc
+
+    run = stats.load_run(run_dir, name=run_dir.name)
+    out = {}
+    for a in agents:
+        if a["risk"] == "fixed":
+            n = len(agents)
+            out[a["name"]] = (n - 1) / n * values
+        elif run.name.startswith("theory-sym"):
+            out[a["name"]] = tc.equilibrium_curve(run, a["name"], values)
+        else:
+            out[a["name"]] = tc.best_response_curve(run, a["name"], values)
+    return out
 
 
 def _sat(level, tau, noise, rng):
@@ -72,9 +105,13 @@ class FakeTrainer:
             raise KeyboardInterrupt
         names = _agent_names(config)
         risks = _risks(config, len(names))
+        entries = _agent_entries(config, len(names))
         (run_dir / "agents.json").write_text(
             json.dumps(
-                [{"name": n, "risk": r, "params": None} for n, r in zip(names, risks, strict=True)]
+                [
+                    {"name": n, "risk": r, "params": _params(e, r)}
+                    for n, r, e in zip(names, risks, entries, strict=True)
+                ]
             )
         )
         (run_dir / "config.yaml").write_text(
@@ -85,13 +122,16 @@ class FakeTrainer:
             rng = np.random.default_rng(zlib.crc32(f"{name}/{s}".encode()))
             if name.startswith("spread-dynamic"):
                 rew = np.linspace(0, 10, T) + rng.normal(0, 0.5, T)
-            elif name.startswith("auction"):
+            elif name.startswith(("auction", "theory")):
                 rew = None
             else:
                 rew = _sat(*self.shapes[name], rng)
             for t in range(T):
                 row = {"iteration": t, "seed": s, "frames": (t + 1) * 100}
-                if name.startswith("auction"):
+                if name.startswith("theory"):
+                    for n in names:
+                        row[f"reward/{n}"] = rng.normal(1.0, 0.1)
+                elif name.startswith("auction"):
                     for n, r in zip(names, risks, strict=True):
                         cpt = (2 - 4 * t / (T - 1)) if r == "cpt" else 0.5
                         row[f"reward/{n}"] = cpt + rng.normal(0, 0.1)
@@ -127,7 +167,29 @@ class FakeEvaluate:
         (run_dir / "eval").mkdir(exist_ok=True)
         seeds, _, _ = stats.read_metrics(run_dir / "metrics.csv")
         agents = json.loads((run_dir / "agents.json").read_text())
-        if run_dir.name.startswith("auction"):
+        if run_dir.name == "theory-fourfold":
+            from cptmarl.cpt import CPTParams
+            from cptmarl.envs.lottery import cpt_optimal_exposure, ev_optimal_exposure
+
+            with open(run_dir / "eval" / "lottery.csv", "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["seed", "agent", "exposure", "cpt_optimal", "ev_optimal"])
+                for a in agents:
+                    cpt = cpt_optimal_exposure(a["name"], CPTParams(**a["params"]))
+                    ev = ev_optimal_exposure(a["name"])
+                    for s in seeds:
+                        w.writerow([s, a["name"], 0.9 * cpt + 0.1 * ev, cpt, ev])
+        elif run_dir.name.startswith("theory"):
+            values = np.arange(101.0)
+            bids = _theory_bids(run_dir, agents, values)
+            with open(run_dir / "eval" / "bids.csv", "w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(["seed", "agent", "value", "bid"])
+                for s in seeds:
+                    for a in agents:
+                        for v, b in zip(values, bids[a["name"]], strict=True):
+                            w.writerow([s, a["name"], v, b + 0.1 * (s % 2)])
+        elif run_dir.name.startswith("auction"):
             with open(run_dir / "eval" / "bids.csv", "w", newline="") as fh:
                 w = csv.writer(fh)
                 w.writerow(["seed", "agent", "value", "bid"])
@@ -152,7 +214,7 @@ def _run(out, **kw):
 
 def test_fake_pipeline_writes_every_figure_and_row_from_the_runs(tmp_path):
     result, train, ev = _run(tmp_path, profile="quick", seeds=4)
-    assert len(train.calls) == 15 and all(not r for _, r in train.calls)
+    assert len(train.calls) == 22 and all(not r for _, r in train.calls)
     figs = tmp_path / "figures"
     for stem in FIGURE_FILES.values():
         assert (figs / f"{stem}.png").stat().st_size > 1000
@@ -162,7 +224,7 @@ def test_fake_pipeline_writes_every_figure_and_row_from_the_runs(tmp_path):
     ids = fnd.finding_ids()
     for fid in ids:
         assert re.search(rf"^\| {re.escape(fid)} \|", md, re.M), fid
-    assert htm.count("data:image/png;base64,") == 7
+    assert htm.count("data:image/png;base64,") == 9
     assert "<img" in htm and "src='figures" not in htm
     # the synthetic runs were built so that the paper's findings hold
     verdicts = {r.id: r.verdict for r in result.findings}
@@ -210,7 +272,7 @@ def test_resume_keeps_finished_runs_and_continues_interrupted(tmp_path):
     names = [n for n, _ in train2.calls]
     assert names[0] == "spread-baseline" and train2.calls[0][1] is True  # resumed
     assert not set(names) & set(done_before[:-1])  # finished runs were kept
-    assert len(names) == 12
+    assert len(names) == 19  # 22 runs, 3 finished before the interrupt
     train3, ev3 = FakeTrainer(), FakeEvaluate()
     _run(tmp_path, profile="quick", seeds=2, train=train3, ev=ev3)
     assert train3.calls == [] and ev3.calls == []
@@ -239,7 +301,7 @@ def test_parse_only_and_profiles():
     assert rp.parse_only(None) == list(rp.EXPERIMENTS)
     assert rp.parse_only("fig5, fig2") == ["fig2", "fig5"]
     with pytest.raises(UserError):
-        rp.parse_only("fig9")
+        rp.parse_only("fig10")
     with pytest.raises(UserError):
         rp.run_mapping("tag-baseline", "fast", 2)
     m = rp.run_mapping("spread-dynamic", "quick", 3)
@@ -251,7 +313,7 @@ def test_parse_only_and_profiles():
 
 
 def test_cli_reproduce_errors_in_one_line(tmp_path, capsys):
-    assert main(["reproduce", "--out", str(tmp_path), "--only", "fig9"]) == 2
+    assert main(["reproduce", "--out", str(tmp_path), "--only", "fig10"]) == 2
     assert "unknown figure" in capsys.readouterr().err
 
 
@@ -290,3 +352,10 @@ def test_parallel_jobs_real_pipeline_tiny(tmp_path):
     assert "2 run(s) at a time" in (tmp_path / "report.md").read_text()
     with pytest.raises(UserError, match="jobs"):
         rp.reproduce(tmp_path, profile="tiny", jobs=0)
+
+
+def test_theory_presets_keep_their_budgets_under_a_profile():
+    m = rp.run_mapping("theory-br-cpt", "quick", 2)
+    assert m["iterations"] == 40 and m["num_envs"] == 64  # "all" of quick does not apply
+    assert rp.run_mapping("theory-br-cpt", "paper", 5)["iterations"] == 100
+    assert rp.run_mapping("theory-fourfold", "tiny", 2)["n_quantiles"] == 8
