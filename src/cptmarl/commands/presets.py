@@ -22,16 +22,14 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import yaml
-
-    from cptmarl.training import presets
+    from cptmarl.training import presets, yamlio
 
     if args.name:
         data = presets.get_preset(args.name)
         if args.json:
             print(json.dumps(data, indent=2))
         else:
-            print(yaml.safe_dump(data, sort_keys=False, width=100), end="")
+            print(yamlio.dumps(data, width=100), end="")
         return 0
     rows = []
     for name in presets.list_presets():

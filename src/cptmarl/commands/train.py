@@ -28,7 +28,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Train a run. Settings come from the defaults, then --config (a YAML file "
         "or a preset name, see `cptmarl presets`), then --set key=value, then the flags.",
     )
-    p.add_argument("--env", choices=("auction", "tag", "spread"), default=None)
+    p.add_argument(
+        "--env",
+        default=None,
+        metavar="ENV",
+        help="auction, tag, spread, your own env as package.module:factory, or a PettingZoo "
+        "env as pettingzoo:package.module:env_fn (imported with the current directory on "
+        "sys.path; see docs/envs.md)",
+    )
     p.add_argument("--variant", choices=("maddpg", "cpt", "observability", "dynamic"), default=None)
     p.add_argument("--config", default=None, help="YAML config file or preset name")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds, trained stacked")
@@ -57,6 +64,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--print-config",
+        action="store_true",
+        help="print the resolved config as YAML and exit (trains nothing)",
+    )
     p.set_defaults(handler=run)
 
 
@@ -80,6 +92,11 @@ def run(args: argparse.Namespace) -> int:
     from cptmarl.training.runner import train
 
     config = config_from_args(args)
+    if args.print_config:
+        from cptmarl.training import yamlio
+
+        print(yamlio.dumps(config.to_dict()), end="")
+        return 0
     out = train(config, args.out, resume=args.resume, progress=not args.quiet)
     print(f"run written to {out}  (metrics: {out / 'metrics.csv'})")
     return 0

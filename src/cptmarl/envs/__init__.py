@@ -52,9 +52,15 @@ def make_env(
 ) -> MultiAgentEnv:
     """Build ``num_envs`` batched copies of env ``name`` on ``device``.
 
-    ``seed`` seeds the env's own generator (None: fresh OS entropy). ``kwargs`` are the env's
-    options (see :func:`env_options`); unknown or invalid ones raise :class:`UserError`.
+    ``name`` is a built-in name or an import path (``package.module:factory``,
+    ``pettingzoo:package.module:env_fn``; see :mod:`cptmarl.envs.registry`). ``seed`` seeds the
+    env's own generator (None: fresh OS entropy). ``kwargs`` are the env's options (see
+    :func:`env_options`); unknown or invalid ones raise :class:`UserError`.
     """
+    from cptmarl.envs import registry
+
+    if registry.is_import_path(name):
+        return registry.make_from_import_path(name, num_envs, device, seed, **kwargs)
     _check_name(name)
     if name == "auction":
         from cptmarl.envs._util import build_config

@@ -67,7 +67,8 @@ class PettingZooVectorEnv:
             )
         if max_steps is None:
             raise UserError(
-                "pass max_steps: the PettingZoo env does not say its episode length (max_cycles)"
+                "pass max_steps (env_kwargs.max_steps for a pettingzoo: env): the PettingZoo "
+                "env does not say its episode length (max_cycles)"
             )
         if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
             raise UserError(f"max_steps must be an integer >= 1, got {max_steps!r}")

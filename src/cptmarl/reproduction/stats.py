@@ -379,9 +379,9 @@ def load_run(run_dir: Path, name: str | None = None) -> RunData:
         summary = json.loads((run_dir / "eval" / "summary.json").read_text(encoding="utf-8"))
     config: dict = {}
     if (run_dir / "config.yaml").exists():
-        import yaml
+        from cptmarl.training import yamlio
 
-        config = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
+        config = yamlio.load_path(run_dir / "config.yaml") or {}
     frames = {}
     render = run_dir / "eval" / "frames"
     for s in seeds:

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from cptmarl.errors import UserError
+from cptmarl.training import yamlio
 
 ENVS = ("auction", "tag", "spread")
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic")
@@ -82,14 +82,17 @@ _ADAPTIVE_FIELDS = {f.name for f in dataclasses.fields(AdaptiveConfig)}
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, turning a missing or malformed file into a one-line UserError."""
+    """Read a YAML mapping (YAML 1.2 numbers, see :mod:`cptmarl.training.yamlio`), turning a
+    missing or malformed file into a one-line UserError."""
     path = Path(path)
     if not path.is_file():
         raise UserError(f"config file {str(path)!r} does not exist")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        first = str(exc).splitlines()[0] if str(exc) else "parse error"
+        data = yamlio.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise UserError(f"config file {str(path)!r} is not UTF-8 text") from None
+    except yamlio.LOAD_ERRORS as exc:
+        first = yamlio.first_line(exc)
         raise UserError(f"config file {str(path)!r} is not valid YAML: {first}") from None
     if data is None:
         return {}
@@ -111,13 +114,38 @@ def _resolve_base(data: Mapping[str, Any], depth: int = 0) -> dict[str, Any]:
     merged = _resolve_base(get_preset(str(base)), depth + 1)
     merged.update({k: v for k, v in data.items() if k != "adaptive"})
     if "adaptive" in data:
-        merged["adaptive"] = {**merged.get("adaptive", {}), **data["adaptive"]}
+        adaptive = data["adaptive"] or {}
+        if not isinstance(adaptive, Mapping):
+            raise UserError(f"adaptive must be a mapping, got {adaptive!r}")
+        merged["adaptive"] = {**(merged.get("adaptive") or {}), **adaptive}
     return merged
 
 
 def _check(cond: bool, message: str) -> None:
     if not cond:
         raise UserError(message)
+
+
+#: Integer settings; ``1e6`` (a float in YAML 1.2) is accepted for them when it is integral.
+_INT_KEYS = (
+    "iterations",
+    "num_envs",
+    "steps_per_iteration",
+    "updates_per_iteration",
+    "batch_size",
+    "buffer_size",
+    "threads",
+    "checkpoint_every",
+    "min_terminal",
+)
+_ADAPTIVE_INT_KEYS = ("freeze_iterations", "update_every")
+
+
+def _integral(value: Any) -> Any:
+    """``1e6`` -> ``1000000``; anything else unchanged (validation judges it)."""
+    if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+        return int(value)
+    return value
 
 
 def build_config(data: Mapping[str, Any]) -> TrainConfig:
@@ -130,44 +158,55 @@ def build_config(data: Mapping[str, Any]) -> TrainConfig:
         if key not in _FIELDS:
             allowed = ", ".join(sorted(_FIELDS))
             raise UserError(f"unknown config key {key!r}; allowed keys: {allowed}")
-        kwargs[key] = value
+        kwargs[key] = _integral(value) if key in _INT_KEYS else value
     if "adaptive" in kwargs:
         adaptive = kwargs["adaptive"] or {}
-        _check(isinstance(adaptive, Mapping), "adaptive must be a mapping")
+        _check(isinstance(adaptive, Mapping), f"adaptive must be a mapping, got {adaptive!r}")
         unknown = set(adaptive) - _ADAPTIVE_FIELDS
         _check(
             not unknown,
-            f"unknown adaptive key(s) {sorted(unknown)}; allowed: {sorted(_ADAPTIVE_FIELDS)}",
+            f"unknown adaptive key(s) {sorted(map(str, unknown))}; "
+            f"allowed: {sorted(_ADAPTIVE_FIELDS)}",
         )
+        adaptive = {k: _integral(v) if k in _ADAPTIVE_INT_KEYS else v for k, v in adaptive.items()}
         kwargs["adaptive"] = AdaptiveConfig(**adaptive)
     if "hidden" in kwargs:
         kwargs["hidden"] = _int_tuple(kwargs["hidden"], "hidden")
     if "seeds" in kwargs:
         kwargs["seeds"] = _int_tuple(kwargs["seeds"], "seeds")
     if "env_kwargs" in kwargs:
-        _check(isinstance(kwargs["env_kwargs"] or {}, Mapping), "env_kwargs must be a mapping")
-        kwargs["env_kwargs"] = dict(kwargs["env_kwargs"] or {})
+        env_kwargs = kwargs["env_kwargs"] or {}
+        _check(isinstance(env_kwargs, Mapping), f"env_kwargs must be a mapping, got {env_kwargs!r}")
+        bad = [k for k in env_kwargs if not isinstance(k, str) or not k.isidentifier()]
+        _check(not bad, f"env_kwargs keys must be option names, got {bad[0]!r}" if bad else "")
+        kwargs["env_kwargs"] = dict(env_kwargs)
     config = TrainConfig(**kwargs)
     validate(config)
     return config
 
 
 def _int_tuple(value: Any, name: str) -> tuple[int, ...]:
-    items = [value] if isinstance(value, int) else value
-    try:
-        out = tuple(int(v) for v in items)
-        ok = all(float(v) == int(v) for v in items)
-    except (TypeError, ValueError):
-        ok = False
+    items = [value] if isinstance(value, int | float) else value
+    ok = isinstance(items, list | tuple) and all(
+        isinstance(v, int | float) and not isinstance(v, bool) for v in items
+    )
+    out: tuple[int, ...] = ()
+    if ok:
+        items = [_integral(v) for v in items]
+        ok = all(isinstance(v, int) for v in items)
+        out = tuple(items)
     _check(ok, f"{name} must be a list of integers, got {value!r}")
     return out
 
 
 def validate(c: TrainConfig) -> None:
     """Raise a one-line UserError for the first invalid setting of ``c``."""
-    _check(c.env in ENVS, f"unknown env {c.env!r}; choose one of {', '.join(ENVS)}")
+    from cptmarl.envs.registry import check_env_spec  # syntax only: nothing is imported
+
+    check_env_spec(c.env, ENVS)
     _check(
-        c.variant in VARIANTS, f"unknown variant {c.variant!r}; choose one of {', '.join(VARIANTS)}"
+        isinstance(c.variant, str) and c.variant in VARIANTS,
+        f"unknown variant {c.variant!r}; choose one of {', '.join(VARIANTS)}",
     )
     for name in (
         "iterations",
@@ -191,8 +230,15 @@ def validate(c: TrainConfig) -> None:
         f"batch_size ({c.batch_size})",
     )
     _check(
-        isinstance(c.updates_per_iteration, int) and c.updates_per_iteration >= 0,
+        isinstance(c.updates_per_iteration, int)
+        and not isinstance(c.updates_per_iteration, bool)
+        and c.updates_per_iteration >= 0,
         f"updates_per_iteration must be an integer >= 0, got {c.updates_per_iteration!r}",
+    )
+    _check(c.threads <= 1024, f"threads must be at most 1024, got {c.threads}")
+    _check(
+        isinstance(c.tensorboard, bool),
+        f"tensorboard must be true or false, got {c.tensorboard!r}",
     )
     for name in ("lr_actor", "lr_critic", "tau", "exp_clip"):
         value = getattr(c, name)
@@ -218,7 +264,8 @@ def validate(c: TrainConfig) -> None:
         f"seeds must be distinct integers >= 0, got {list(c.seeds)}",
     )
     _check(
-        c.device == "cpu" or c.device.startswith("cuda"),
+        isinstance(c.device, str)
+        and (c.device == "cpu" or re.fullmatch(r"cuda(:[0-9]+)?", c.device) is not None),
         f"device must be 'cpu' or 'cuda[:N]', got {c.device!r}",
     )
     a = c.adaptive
@@ -226,11 +273,15 @@ def validate(c: TrainConfig) -> None:
         value = getattr(a, name)
         _check(_is_real(value) and value >= 0, f"adaptive.{name} must be >= 0, got {value!r}")
     _check(
-        isinstance(a.freeze_iterations, int) and a.freeze_iterations >= 0,
+        isinstance(a.freeze_iterations, int)
+        and not isinstance(a.freeze_iterations, bool)
+        and a.freeze_iterations >= 0,
         f"adaptive.freeze_iterations must be an integer >= 0, got {a.freeze_iterations!r}",
     )
     _check(
-        isinstance(a.update_every, int) and a.update_every >= 1,
+        isinstance(a.update_every, int)
+        and not isinstance(a.update_every, bool)
+        and a.update_every >= 1,
         f"adaptive.update_every must be an integer >= 1, got {a.update_every!r}",
     )
 
@@ -240,15 +291,24 @@ def _is_real(value: Any) -> bool:
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """``key=value`` with a YAML value (``nu=0.5``, ``env_kwargs.n_agents=4``)."""
+    """``key=value`` with a YAML 1.2 value (``nu=0.5``, ``lr_actor=3e-4``,
+    ``env_kwargs.n_agents=4``)."""
     if "=" not in text:
         raise UserError(f"override {text!r} must look like key=value")
     key, raw = text.split("=", 1)
+    key = key.strip()
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)?", key):
+        raise UserError(
+            f"override {text!r}: the key must be a config key or key.subkey (e.g. "
+            "lr_actor=3e-4, env_kwargs.n_agents=4)"
+        )
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError:
-        raise UserError(f"override {text!r}: value is not valid YAML") from None
-    return key.strip(), value
+        value = yamlio.loads(raw)
+    except yamlio.LOAD_ERRORS as exc:
+        raise UserError(
+            f"override {text!r}: value is not valid YAML ({yamlio.first_line(exc)})"
+        ) from None
+    return key, value
 
 
 def load_config(
@@ -272,7 +332,10 @@ def load_config(
     for key, value in (overrides or {}).items():
         if "." in key:
             outer, inner = key.split(".", 1)
-            nested = dict(data.get(outer) or {})
+            current = data.get(outer) or {}
+            if not isinstance(current, Mapping):
+                raise UserError(f"override {key!r}: {outer!r} is not a mapping (it is {current!r})")
+            nested = dict(current)
             nested[inner] = value
             data[outer] = nested
         else:
@@ -283,4 +346,4 @@ def load_config(
 def dump_config(config: TrainConfig, path: Path) -> None:
     from cptmarl.training.io import atomic_write_text
 
-    atomic_write_text(path, yaml.safe_dump(config.to_dict(), sort_keys=False))
+    atomic_write_text(path, yamlio.dumps(config.to_dict()))

@@ -19,9 +19,8 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
-import yaml
-
 from cptmarl.errors import UserError
+from cptmarl.training import yamlio
 
 #: Keys of a preset file that are metadata, not training settings.
 META_KEYS = ("name", "description", "paper_ref")
@@ -37,7 +36,7 @@ def _load_all() -> dict[str, dict[str, Any]]:
     for entry in sorted(_preset_dir().iterdir(), key=lambda p: p.name):
         if not entry.name.endswith(".yaml"):
             continue
-        data = yaml.safe_load(entry.read_text(encoding="utf-8"))
+        data = yamlio.loads(entry.read_text(encoding="utf-8"))
         stem = entry.name[: -len(".yaml")]
         if not isinstance(data, dict) or data.get("name") != stem:
             raise RuntimeError(f"preset file {entry.name} must be a mapping with name: {stem}")
