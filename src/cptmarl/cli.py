@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 from cptmarl import __version__
@@ -18,8 +19,23 @@ from cptmarl.errors import TrainingError, UserError
 COMMAND_MODULES = ("cpt", "train", "evaluate", "presets", "reproduce")
 
 
+#: A command-line word that is a negative number in any notation people write: ``-3``, ``-.5``,
+#: ``-1e3``, ``-2.5E+3``, ``-1/3``, ``-inf``. argparse's own pattern knows only ``-3`` and
+#: ``-0.5``, so ``--outcomes 100 -1e3`` used to read ``-1e3`` as an unknown flag.
+NEGATIVE_NUMBER = re.compile(
+    r"^-(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][-+]?[0-9]+)?(?:/[0-9]+)?|inf|infinity|nan)$",
+    re.IGNORECASE,
+)
+
+
 class OneLineErrorParser(argparse.ArgumentParser):
-    """argparse, but a usage mistake is one line (``cptmarl train: error: ...``), exit 2."""
+    """argparse, but a usage mistake is one line (``cptmarl train: error: ...``), exit 2, and a
+    negative number in any notation is a value, never a flag (for every subcommand: subparsers
+    are built with this class)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER
 
     def error(self, message: str):  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")

@@ -116,16 +116,40 @@ class ReplayBuffer:
             episode_return=self.episode_table[s, ids],
         )
 
-    # Checkpointing: only the filled rows travel.
+    # Checkpointing: only the filled rows travel, each field as one compact CPU tensor.
     _FIELDS = ("obs", "next_obs", "actions", "rewards", "terminated", "episode_end", "episode_id")
 
     def state_dict(self) -> dict:
-        state = {name: getattr(self, name)[:, : self.size].cpu() for name in self._FIELDS}
-        state.update(episode_table=self.episode_table.cpu(), pos=self.pos, size=self.size)
+        """Filled rows ``[:, :size]`` of every field, and the episode-table slots ever written.
+
+        Rows fill from 0 and wrap only when the ring is full, so ``[:, :size]`` is exactly the
+        filled part. Slices are cloned: saving a view would save the whole ring's storage. The
+        table is written at ``id % capacity`` for ids below the largest id in the rows, so its
+        first ``min(capacity, max id + 1)`` slots hold everything a sample can read; the rest
+        is still zero, as in a fresh buffer.
+        """
+        rows = slice(0, self.size)
+        state = {
+            name: getattr(self, name)[:, rows].to("cpu", copy=True).contiguous()
+            for name in self._FIELDS
+        }
+        used = 0
+        if self.size:
+            used = min(self.capacity, int(self.episode_id[:, rows].max()) + 1)
+        state.update(
+            episode_table=self.episode_table[:, :used].to("cpu", copy=True).contiguous(),
+            pos=self.pos,
+            size=self.size,
+        )
         return state
 
     def load_state_dict(self, state: dict) -> None:
-        self.pos, self.size = int(state["pos"]), int(state["size"])
+        size, pos = int(state["size"]), int(state["pos"])
+        if not (0 <= size <= self.capacity and 0 <= pos < max(self.capacity, 1)):
+            raise ValueError(f"buffer state of {size} rows does not fit capacity {self.capacity}")
+        self.pos, self.size = pos, size
         for name in self._FIELDS:
             getattr(self, name)[:, : self.size] = state[name].to(self.device)
-        self.episode_table.copy_(state["episode_table"].to(self.device))
+        table = state["episode_table"]  # [S, used, N] (version 1: the whole table)
+        self.episode_table.zero_()
+        self.episode_table[:, : table.shape[1]] = table.to(self.device)

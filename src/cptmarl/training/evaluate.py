@@ -10,17 +10,10 @@ import torch
 from cptmarl.envs import make_env
 from cptmarl.errors import UserError
 from cptmarl.training.config import load_config
-from cptmarl.training.io import atomic_write_csv, atomic_write_json
+from cptmarl.training.io import atomic_write_csv, atomic_write_json, latest_policy, load_checkpoint
 from cptmarl.training.runner import build, derive_seed, split_actions, stack_obs
 
 _EVAL = 11  # randomness stream of evaluation episodes (apart from training's)
-
-
-def latest_policy(run_dir: Path) -> Path:
-    policies = sorted((run_dir / "checkpoints").glob("policy_iter_*.pt"))
-    if not policies:
-        raise UserError(f"{str(run_dir)!r} has no checkpoints/policy_iter_*.pt; train it first")
-    return policies[-1]
 
 
 @torch.no_grad()
@@ -38,9 +31,17 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
         raise UserError(f"episodes must be >= 1, got {episodes}")
     config = load_config(run_dir / "config.yaml")
     setup = build(config)
-    policy = torch.load(latest_policy(run_dir), map_location=setup.device, weights_only=False)
+    policy_path = latest_policy(run_dir)
+    policy = load_checkpoint(policy_path, setup.device)
     learner = setup.learner
-    learner.actor.load_state_dict(policy["actor"])
+    try:
+        learner.actor.load_state_dict(policy["actor"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise UserError(
+            f"checkpoint {str(policy_path)!r} does not fit the run's config.yaml ({first}); "
+            "was config.yaml edited? Restore it or train the run again"
+        ) from None
     envs = [
         make_env(config.env, episodes, setup.device, derive_seed(s, _EVAL), **config.env_kwargs)
         for s in config.seeds

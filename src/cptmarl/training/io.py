@@ -6,6 +6,7 @@ import csv
 import io
 import json
 import os
+import re
 import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -51,3 +52,116 @@ def atomic_torch_save(path: Path, obj: Any) -> None:
     import torch
 
     _atomic_write(path, lambda f: torch.save(obj, f))
+
+
+# ----------------------------------------------------------------------------- checkpoints
+#: Every checkpoint cptmarl writes is a dict with these three keys besides its contents.
+CHECKPOINT_FORMAT = "cptmarl-checkpoint"
+#: 2: loads with ``weights_only=True``; replay buffer holds only its filled rows. 1 (no
+#: ``format`` key): written before 0.2, same contents; still read.
+CHECKPOINT_VERSION = 2
+CHECKPOINT_KINDS = ("trainer", "policy")
+
+
+def save_checkpoint(path: Path, kind: str, state: dict[str, Any]) -> None:
+    """Write ``state`` (tensors, dicts, lists, tuples, str/int/float/bool/None only) atomically
+    as a checkpoint of ``kind`` ("trainer": everything to resume; "policy": actors only)."""
+    if kind not in CHECKPOINT_KINDS:
+        raise ValueError(f"unknown checkpoint kind {kind!r}")
+    header = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "kind": kind}
+    atomic_torch_save(path, {**header, **state})
+
+
+def latest_policy(run_dir: Path) -> Path:
+    """The newest ``checkpoints/policy_iter_*.pt`` of a run directory (UserError if none)."""
+    from cptmarl.errors import UserError
+
+    policies = sorted((Path(run_dir) / "checkpoints").glob("policy_iter_*.pt"))
+    if not policies:
+        raise UserError(f"{str(run_dir)!r} has no checkpoints/policy_iter_*.pt; train it first")
+    return policies[-1]
+
+
+def _first_line(exc: BaseException) -> str:
+    for line in str(exc).splitlines():
+        if line.strip():
+            return line.strip()[:200]
+    return type(exc).__name__
+
+
+def load_checkpoint(path: str | Path, device: Any = "cpu") -> dict[str, Any]:
+    """Load a cptmarl checkpoint safely; any problem is a one-line ``UserError`` naming the file.
+
+    Args:
+        path: a checkpoint file (``checkpoints/last.pt``, ``checkpoints/policy_iter_XXXXX.pt``)
+            or a run directory, which means its latest policy checkpoint.
+        device: where tensors are loaded (``map_location``), e.g. ``"cpu"`` or ``"cuda"``.
+
+    Returns:
+        The checkpoint dict, always with ``kind`` ("trainer" or "policy"), ``version``, ``config``
+        (the run's config as a plain dict) and ``iteration``. A policy checkpoint holds ``actor``
+        (the state dict of the stacked actors, seeds x agents) and, from version 2 on,
+        ``agent_names``, ``seeds``, ``obs_dims`` and ``action_dims``; a trainer checkpoint holds
+        ``learner``, ``buffer``, generator states and the metrics rows.
+
+    Only tensors and plain data are unpickled (``torch.load(weights_only=True)``), so a file from
+    someone else cannot run code. A missing, truncated, tampered or foreign file, or one written
+    by a newer cptmarl, raises ``UserError``.
+    """
+    import pickle
+
+    import torch
+
+    from cptmarl.errors import UserError
+
+    path = Path(path)
+    if path.is_dir():
+        path = latest_policy(path)
+    name = repr(str(path))
+    if not path.is_file():
+        raise UserError(f"checkpoint {name} does not exist")
+    redo = "train the run again (into a new --out) or restore the file from a copy"
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except pickle.UnpicklingError as exc:
+        found = re.search(r"GLOBAL ([\w.]+)", str(exc))
+        if found is None:  # not a zip file: torch tried its legacy format
+            raise UserError(
+                f"checkpoint {name} cannot be read (not a checkpoint, or damaged); {redo}"
+            ) from None
+        raise UserError(
+            f"checkpoint {name} was refused: it refers to {found.group(1)}, but cptmarl "
+            f"checkpoints hold only tensors and plain data (tampered, or not from cptmarl); {redo}"
+        ) from None
+    except Exception as exc:  # torch raises RuntimeError, EOFError, zip errors, OSError, ...
+        raise UserError(
+            f"checkpoint {name} cannot be read (truncated or damaged: {_first_line(exc)}); {redo}"
+        ) from None
+    if not isinstance(state, dict):
+        raise UserError(f"checkpoint {name} is not a cptmarl checkpoint (a {type(state).__name__})")
+    if "format" not in state:  # version 1: infer the kind from the contents
+        kind = "trainer" if "learner" in state else "policy" if "actor" in state else None
+        state = {"format": CHECKPOINT_FORMAT, "version": 1, "kind": kind, **state}
+    version = state.get("version")
+    if state.get("format") != CHECKPOINT_FORMAT or not isinstance(version, int):
+        raise UserError(
+            f"checkpoint {name} is not a cptmarl checkpoint (format {state['format']!r})"
+        )
+    if version > CHECKPOINT_VERSION:
+        raise UserError(
+            f"checkpoint {name} has format version {version}, newer than this cptmarl reads "
+            f"({CHECKPOINT_VERSION}); upgrade cptmarl"
+        )
+    required = {
+        "trainer": ("config", "iteration", "learner", "buffer"),
+        "policy": ("config", "iteration", "actor"),
+    }
+    kind = state.get("kind")
+    if kind not in required:
+        raise UserError(f"checkpoint {name} is not a cptmarl checkpoint (kind {kind!r})")
+    missing = [k for k in required[kind] if k not in state]
+    if missing or not isinstance(state["config"], dict):
+        raise UserError(
+            f"checkpoint {name} is incomplete (no {', '.join(missing) or 'config'}); {redo}"
+        )
+    return state

@@ -30,9 +30,10 @@ from cptmarl.errors import TrainingError, UserError
 from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
 from cptmarl.training.config import TrainConfig, dump_config
 from cptmarl.training.io import (
-    atomic_torch_save,
     atomic_write_csv,
     atomic_write_json,
+    load_checkpoint,
+    save_checkpoint,
 )
 
 CHECKPOINT = "checkpoints/last.pt"
@@ -376,15 +377,41 @@ class Trainer:
 
 
 def save_policy(trainer: Trainer, path: Path) -> None:
-    """Actors only (small): what evaluation needs."""
-    atomic_torch_save(
+    """Actors only (small): what evaluation and fixed-policy agents need."""
+    env = trainer.setup.envs[0]
+    save_checkpoint(
         path,
+        "policy",
         {
             "iteration": trainer.iteration,
             "actor": trainer.setup.learner.actor.state_dict(),
             "config": trainer.config.to_dict(),
+            "agent_names": list(trainer.setup.agent_names),
+            "seeds": list(trainer.config.seeds),
+            "obs_dims": [int(d) for d in env.obs_dims],
+            "action_dims": [int(d) for d in env.action_dims],
         },
     )
+
+
+def resume_from(trainer: Trainer, ckpt: Path) -> None:
+    """Load ``ckpt`` into ``trainer``; a damaged or foreign file is a one-line UserError."""
+    state = load_checkpoint(ckpt, "cpu")  # generator states must stay on the CPU
+    if state["kind"] != "trainer":
+        raise UserError(f"{str(ckpt)!r} is a {state['kind']} checkpoint, not a training state")
+    if state["config"] != trainer.config.to_dict():
+        raise UserError(
+            f"{str(ckpt)!r} was written with a different config; resume with "
+            "the same settings (see its config.yaml)"
+        )
+    try:
+        trainer.load_state_dict(state)
+    except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise UserError(
+            f"checkpoint {str(ckpt)!r} does not fit this run ({first}); train the run again "
+            "into a new --out"
+        ) from None
 
 
 def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bool = True) -> Path:
@@ -412,13 +439,9 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
         )
     trainer = Trainer(config)
     if resume and ckpt.exists():
-        state = torch.load(ckpt, map_location=trainer.setup.device, weights_only=False)
-        if state["config"] != config.to_dict():
-            raise UserError(
-                f"{str(ckpt)!r} was written with a different config; resume with "
-                "the same settings (see its config.yaml)"
-            )
-        trainer.load_state_dict(state)
+        resume_from(trainer, ckpt)
+        for stale in ckpt.parent.glob(".*.tmp"):  # half-written files of a killed run
+            stale.unlink(missing_ok=True)
     out_dir.mkdir(parents=True, exist_ok=True)
     dump_config(config, out_dir / "config.yaml")
     atomic_write_json(
@@ -437,7 +460,7 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
                         writer.add_scalar(key, value, rows[0]["iteration"])
             done = trainer.iteration
             if done % config.checkpoint_every == 0 or done == config.iterations:
-                atomic_torch_save(ckpt, trainer.state_dict())
+                save_checkpoint(ckpt, "trainer", trainer.state_dict())
                 save_policy(trainer, out_dir / f"checkpoints/policy_iter_{done:05d}.pt")
                 last_saved = done
             if bar is not None:
@@ -456,7 +479,7 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
     if bar is not None:
         bar.close()
     if config.iterations == 0:
-        atomic_torch_save(ckpt, trainer.state_dict())
+        save_checkpoint(ckpt, "trainer", trainer.state_dict())
         save_policy(trainer, out_dir / "checkpoints/policy_iter_00000.pt")
     atomic_write_json(
         out_dir / FINISHED,

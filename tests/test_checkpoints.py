@@ -1,0 +1,260 @@
+"""Checkpoints: safe loading, one-line errors for bad files, compact buffer, exact resume."""
+
+from __future__ import annotations
+
+import csv
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from cptmarl.agents.replay import ReplayBuffer
+from cptmarl.cli import main
+from cptmarl.errors import UserError
+from cptmarl.training import io
+from cptmarl.training.config import load_config
+from cptmarl.training.runner import CHECKPOINT, train
+
+ROOT = Path(__file__).resolve().parents[1]
+TIMING = ("env_steps_per_s", "updates_per_s", "wall_s")
+
+
+def tiny(**kw):
+    base = dict(
+        env="auction",
+        env_kwargs={"n_bidders": 2},
+        variant="cpt",
+        agents="tk92",
+        iterations=3,
+        num_envs=4,
+        steps_per_iteration=2,
+        updates_per_iteration=2,
+        batch_size=8,
+        buffer_size=64,
+        hidden=[8],
+        checkpoint_every=1,
+        seeds=[0, 1],
+    )
+    base.update(kw)
+    return load_config(base)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ckpt") / "run"
+    train(tiny(), out, progress=False)
+    return out
+
+
+def one_line_error(argv, capsys) -> str:
+    code = main(argv)
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert code == 2, captured
+    assert len(lines) == 1 and "Traceback" not in captured.err, captured.err
+    return lines[0]
+
+
+def test_written_checkpoints_load_with_weights_only(run_dir):
+    state = io.load_checkpoint(run_dir / CHECKPOINT)
+    assert state["kind"] == "trainer" and state["version"] == io.CHECKPOINT_VERSION
+    assert state["iteration"] == 3 and state["config"]["env"] == "auction"
+    torch.load(run_dir / CHECKPOINT, weights_only=True)  # nothing beyond tensors and plain data
+    policy = io.load_checkpoint(run_dir)  # a run directory: its latest policy
+    assert policy["kind"] == "policy" and policy["iteration"] == 3
+    assert policy["agent_names"] == ["bidder_0", "bidder_1"] and policy["seeds"] == [0, 1]
+    assert policy["obs_dims"] == [1, 1] and policy["action_dims"] == [1, 1]
+
+
+def _copy_run(run_dir: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(run_dir, dst)
+    (dst / "finished.json").unlink()  # so that --resume really loads the checkpoint
+    return dst
+
+
+def _resume_argv(run: Path) -> list[str]:
+    return ["train", "--out", str(run), "--resume", "--quiet"]
+
+
+def test_truncated_checkpoint_is_one_line_on_resume(run_dir, tmp_path, capsys):
+    run = _copy_run(run_dir, tmp_path / "r")
+    ckpt = run / CHECKPOINT
+    ckpt.write_bytes(ckpt.read_bytes()[: ckpt.stat().st_size // 2])
+    line = one_line_error(_resume_argv(run), capsys)
+    assert str(ckpt) in line and "cannot be read" in line and "train the run again" in line
+
+
+def test_tampered_checkpoint_is_refused_and_runs_nothing(tmp_path, capsys):
+    marker = tmp_path / "code-ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.mkdir, (str(marker),))
+
+    bad = tmp_path / "evil.pt"
+    torch.save({"format": io.CHECKPOINT_FORMAT, "version": 2, "x": Payload()}, bad)
+    with pytest.raises(UserError, match="refused") as err:
+        io.load_checkpoint(bad)
+    assert str(bad) in str(err.value) and "\n" not in str(err.value)
+    assert not marker.exists()
+
+
+def test_tampered_policy_in_a_run_is_one_line_in_evaluate(run_dir, tmp_path, capsys):
+    run = _copy_run(run_dir, tmp_path / "r")
+    policy = io.latest_policy(run)
+    torch.save({"actor": torch.nn.Linear(1, 1)}, policy)  # a module object: not plain data
+    line = one_line_error(["evaluate", str(run), "--episodes", "1"], capsys)
+    assert str(policy) in line and "refused" in line
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"", "cannot be read"),
+        (b"not a zip file at all", "cannot be read"),
+        ([1, 2, 3], "not a cptmarl checkpoint"),
+        ({"format": "other"}, "not a cptmarl checkpoint"),
+        ({"format": io.CHECKPOINT_FORMAT, "version": 99, "kind": "policy"}, "upgrade cptmarl"),
+        ({"format": io.CHECKPOINT_FORMAT, "version": 2, "kind": "policy"}, "incomplete"),
+    ],
+)
+def test_bad_files_are_one_line_errors(tmp_path, content, message):
+    path = tmp_path / "x.pt"
+    if isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        torch.save(content, path)
+    with pytest.raises(UserError, match=message) as err:
+        io.load_checkpoint(path)
+    assert str(path) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_missing_checkpoint_and_run_without_policies(tmp_path):
+    with pytest.raises(UserError, match="does not exist"):
+        io.load_checkpoint(tmp_path / "nope.pt")
+    with pytest.raises(UserError, match="no checkpoints/policy_iter"):
+        io.load_checkpoint(tmp_path)
+
+
+def test_incompatible_checkpoint_is_one_line(run_dir, tmp_path, capsys):
+    run = _copy_run(run_dir, tmp_path / "r")
+    ckpt = run / CHECKPOINT
+    state = io.load_checkpoint(ckpt)
+    state["learner"]["actor"] = {k: v[:1] for k, v in state["learner"]["actor"].items()}
+    torch.save(state, ckpt)  # same config, wrong shapes
+    line = one_line_error(_resume_argv(run), capsys)
+    assert str(ckpt) in line and "does not fit this run" in line
+    policy = io.latest_policy(run)
+    torch.save({**io.load_checkpoint(policy), "actor": state["learner"]["actor"]}, policy)
+    line = one_line_error(["evaluate", str(run), "--episodes", "1"], capsys)
+    assert str(policy) in line and "does not fit" in line
+
+
+def test_version_1_checkpoints_still_load(run_dir, tmp_path):
+    state = io.load_checkpoint(run_dir / CHECKPOINT)
+    legacy = {k: v for k, v in state.items() if k not in ("format", "version", "kind")}
+    legacy["buffer"]["episode_table"] = torch.zeros(2, 64, 2)  # 0.1 saved the whole table
+    torch.save(legacy, tmp_path / "old.pt")
+    loaded = io.load_checkpoint(tmp_path / "old.pt")
+    assert loaded["kind"] == "trainer" and loaded["version"] == 1
+
+
+# ------------------------------------------------------------------------ compact buffer
+def _filled_buffer(capacity: int, steps: int) -> ReplayBuffer:
+    S, E, N, D, A = 2, 3, 2, 4, 1
+    g = torch.Generator().manual_seed(1)
+    buf = ReplayBuffer(S, capacity, N, D, A)
+    for t in range(steps):
+        ids = torch.full((S, E), t // 2) * E + torch.arange(E)  # episodes of 2 steps
+        ended = torch.full((S, E), t % 2 == 1)
+        buf.add(
+            torch.rand(S, E, N, D, generator=g),
+            torch.rand(S, E, N, A, generator=g),
+            torch.rand(S, E, N, generator=g),
+            torch.rand(S, E, N, D, generator=g),
+            ended,
+            ended,
+            ids,
+        )
+        buf.finish_episodes(ended, ids, torch.rand(S, E, N, generator=g))
+    return buf
+
+
+@pytest.mark.parametrize("steps", [0, 3, 10, 25])  # empty, partly filled, full, wrapped
+def test_buffer_state_holds_filled_rows_only_and_restores_sampling_exactly(steps, tmp_path):
+    buf = _filled_buffer(capacity=30, steps=steps)
+    state = buf.state_dict()
+    assert state["obs"].shape[1] == buf.size == min(3 * steps, 30)
+    for name, t in state.items():  # torch.save writes whole storages: none may hold more
+        if isinstance(t, torch.Tensor):
+            assert t.untyped_storage().nbytes() == t.numel() * t.element_size(), name
+    assert state["episode_table"].shape[1] == min(30, 3 * ((steps + 1) // 2))  # slots used
+    torch.save(state, tmp_path / "b.pt")
+    restored = ReplayBuffer(2, 30, 2, 4, 1)
+    restored.load_state_dict(torch.load(tmp_path / "b.pt", weights_only=True))
+    for name in (*ReplayBuffer._FIELDS, "episode_table"):
+        assert torch.equal(getattr(restored, name), getattr(buf, name)), name
+    assert (restored.pos, restored.size) == (buf.pos, buf.size)
+    if buf.size:
+        gens = [torch.Generator().manual_seed(s) for s in (5, 6)]
+        gens2 = [torch.Generator().manual_seed(s) for s in (5, 6)]
+        a, b = buf.sample(7, gens), restored.sample(7, gens2)
+        for field in a.__dataclass_fields__:
+            assert torch.equal(getattr(a, field), getattr(b, field)), field
+
+
+# ------------------------------------------------------------------------ exact resume
+def _rows(path: Path) -> list[dict]:
+    with open(path) as f:
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(f)]
+
+
+def _iterations_done(metrics: Path, n_seeds: int) -> int:
+    try:
+        return max(0, (len(metrics.read_text().splitlines()) - 1) // n_seeds)
+    except OSError:  # not written yet
+        return 0
+
+
+def test_kill_9_at_a_random_point_then_resume_is_exact(tmp_path):
+    """A training subprocess killed with SIGKILL at a random moment resumes to the same rows."""
+    iterations, seeds = 30, [0, 1]
+    config = tiny(iterations=iterations, checkpoint_every=3, seeds=seeds)
+    cfg_file = tmp_path / "cfg.yaml"
+    from cptmarl.training import yamlio
+
+    cfg_file.write_text(yamlio.dumps(config.to_dict()))
+    run = tmp_path / "killed"
+    rng = random.Random()
+    kill_after, extra_s = rng.randint(1, iterations - 10), rng.uniform(0.0, 0.02)
+    where = f"killed after iteration {kill_after} + {extra_s:.3f} s"
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "src"), "OMP_NUM_THREADS": "1"}
+    cmd = [sys.executable, "-m", "cptmarl.cli", "train", "--config", str(cfg_file)]
+    proc = subprocess.Popen([*cmd, "--out", str(run), "--quiet"], env=env)
+    try:
+        deadline = time.monotonic() + 60
+        while _iterations_done(run / "metrics.csv", len(seeds)) < kill_after:
+            assert proc.poll() is None and time.monotonic() < deadline, where
+            time.sleep(0.002)
+        time.sleep(extra_s)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL, f"the run ended before the kill ({where})"
+    assert not (run / "finished.json").exists()
+    train(config, run, resume=True, progress=False)
+    train(config, tmp_path / "full", progress=False)
+    full, resumed = _rows(tmp_path / "full/metrics.csv"), _rows(run / "metrics.csv")
+    assert len(full) == len(seeds) * iterations
+    assert resumed == full, where
+    assert not list((run / "checkpoints").glob(".*.tmp"))
