@@ -172,15 +172,24 @@ def make_from_import_path(
 ) -> Any:
     """Build ``num_envs`` copies of the env an import-path ``name`` points to (module docs)."""
     pettingzoo, fn = resolve(name)
-    if pettingzoo:
-        from cptmarl.envs.pettingzoo_adapter import from_pettingzoo
+    try:
+        if pettingzoo:
+            from cptmarl.envs.pettingzoo_adapter import from_pettingzoo
 
-        max_steps = kwargs.pop("max_steps", None)  # the adapter's episode cap, not env_fn's
-        _check_call(fn, name, kwargs, "the env function")
-        env = from_pettingzoo(lambda: fn(**kwargs), num_envs, device, seed, max_steps)
-    else:
-        call = {"num_envs": num_envs, "device": device, "seed": seed, **kwargs}
-        _check_call(fn, name, call, "the factory")
-        env = fn(**call)
+            max_steps = kwargs.pop("max_steps", None)  # the adapter's episode cap, not env_fn's
+            _check_call(fn, name, kwargs, "the env function")
+            env = from_pettingzoo(lambda: fn(**kwargs), num_envs, device, seed, max_steps)
+        else:
+            call = {"num_envs": num_envs, "device": device, "seed": seed, **kwargs}
+            _check_call(fn, name, call, "the factory")
+            env = fn(**call)
+    except UserError as exc:
+        message = str(exc)
+        if not message.startswith(f"env {name!r}"):
+            hint = ""
+            if pettingzoo and "continuous_actions" in message:
+                hint = " (set env_kwargs.continuous_actions=true)"
+            message = f"env {name!r}: {message}{hint}"
+        raise UserError(message) from None
     check_interface(env, name, num_envs)
     return env
