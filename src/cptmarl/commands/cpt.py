@@ -23,9 +23,23 @@ _FIELDS = ("alpha", "beta", "lam", "gamma", "delta")
 def _number(text: str) -> float:
     """A float, or a fraction such as ``1/3`` (so that ``1/3 1/3 1/3`` sums to 1)."""
     try:
-        return float(Fraction(text.strip()))
+        value = float(Fraction(text.strip()))
     except (ValueError, ZeroDivisionError):
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    except OverflowError:  # e.g. 1e400: Fraction is exact, the float is not
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}") from None
+    return value
+
+
+def _finite(text: str) -> float:
+    """A finite float (``nan``, ``inf`` and ``1e999`` are refused by argparse, in one line)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return value
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,16 +66,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--probs", type=_number, nargs="+", required=True, metavar="P", help="e.g. 0.5 or 1/3"
     )
     value.add_argument("--preset", default=None, help="named parameter set (tk92, neutral)")
-    value.add_argument("--alpha", type=float, help="curvature of gains, u(x)=x^alpha")
-    value.add_argument("--beta", type=float, help="curvature of losses, u(x)=-lam(-x)^beta")
-    value.add_argument("--lam", type=float, help="loss aversion lambda")
-    value.add_argument("--gamma", type=float, help="weighting parameter of gains (w+)")
-    value.add_argument("--delta", type=float, help="weighting parameter of losses (w-)")
+    value.add_argument("--alpha", type=_finite, help="curvature of gains, u(x)=x^alpha")
+    value.add_argument("--beta", type=_finite, help="curvature of losses, u(x)=-lam(-x)^beta")
+    value.add_argument("--lam", type=_finite, help="loss aversion lambda")
+    value.add_argument("--gamma", type=_finite, help="weighting parameter of gains (w+)")
+    value.add_argument("--delta", type=_finite, help="weighting parameter of losses (w-)")
     value.add_argument("--weighting", choices=("tk", "prelec", "identity", "pwl"))
     value.add_argument(
-        "--pwl-gain", type=float, nargs="+", metavar="L", help="pwl list of w+ (s1 i1 ... bp1 ..)"
+        "--pwl-gain", type=_finite, nargs="+", metavar="L", help="pwl list of w+ (s1 i1 ... bp1 ..)"
     )
-    value.add_argument("--pwl-loss", type=float, nargs="+", metavar="L", help="pwl list of w-")
+    value.add_argument("--pwl-loss", type=_finite, nargs="+", metavar="L", help="pwl list of w-")
     value.add_argument("--json", action="store_true", help="print one JSON object")
     value.set_defaults(handler=_value)
 
@@ -74,7 +88,7 @@ def _help(parser: argparse.ArgumentParser) -> int:
 def _params(args: argparse.Namespace):
     from cptmarl.cpt import get_preset
 
-    base = get_preset(args.preset or "tk92")
+    base = get_preset(args.preset if args.preset is not None else "tk92")
     changes = {f: getattr(args, f) for f in _FIELDS if getattr(args, f) is not None}
     if args.weighting is not None:
         changes["weighting"] = args.weighting

@@ -24,7 +24,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from cptmarl.training import presets, yamlio
 
-    if args.name:
+    if args.name is not None:
         data = presets.get_preset(args.name)
         if args.json:
             print(json.dumps(data, indent=2))

@@ -38,6 +38,10 @@ TrainFn = Callable[..., Any]
 EvaluateFn = Callable[..., Any]
 
 
+#: Seeds of one run train stacked in one process; beyond this memory runs out first.
+MAX_SEEDS = 1000
+
+
 def _default_train(config, out_dir: Path, resume: bool = False):
     from cptmarl.training.runner import train
 
@@ -250,11 +254,13 @@ def reproduce(
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"--out {str(out_dir)!r} is a file, not a directory")
     if profile not in PROFILES:
         raise UserError(f"unknown profile {profile!r}; choose from {', '.join(PROFILES)}")
     n_seeds = int(seeds if seeds is not None else PROFILES[profile]["seeds"])
-    if n_seeds < 1:
-        raise UserError("--seeds must be at least 1")
+    if not 1 <= n_seeds <= MAX_SEEDS:
+        raise UserError(f"--seeds must be between 1 and {MAX_SEEDS}, got {n_seeds}")
     if jobs < 1:
         raise UserError("--jobs must be at least 1")
     figs = parse_only(only)

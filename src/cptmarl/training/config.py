@@ -139,6 +139,8 @@ _INT_KEYS = (
     "min_terminal",
 )
 _ADAPTIVE_INT_KEYS = ("freeze_iterations", "update_every")
+#: Settings whose value may be a mapping, so that ``--set outer.inner=value`` makes sense.
+_MAPPING_KEYS = ("env_kwargs", "adaptive", "agents")
 
 
 def _integral(value: Any) -> Any:
@@ -332,6 +334,11 @@ def load_config(
     for key, value in (overrides or {}).items():
         if "." in key:
             outer, inner = key.split(".", 1)
+            if outer not in _MAPPING_KEYS:
+                raise UserError(
+                    f"override {key!r}: dotted keys work for {', '.join(_MAPPING_KEYS)} only"
+                    + ("" if outer in _FIELDS else f" ({outer!r} is not a config key)")
+                )
             current = data.get(outer) or {}
             if not isinstance(current, Mapping):
                 raise UserError(f"override {key!r}: {outer!r} is not a mapping (it is {current!r})")

@@ -14,6 +14,8 @@ from cptmarl.training.io import atomic_write_csv, atomic_write_json, latest_poli
 from cptmarl.training.runner import build, derive_seed, split_actions, stack_obs
 
 _EVAL = 11  # randomness stream of evaluation episodes (apart from training's)
+#: Episodes per seed run side by side as env copies: one batch, so memory bounds it.
+MAX_EPISODES = 1_000_000
 
 
 @torch.no_grad()
@@ -27,8 +29,10 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
         raise UserError(f"{str(run_dir)!r} is not a run directory (no config.yaml)")
-    if episodes < 1:
-        raise UserError(f"episodes must be >= 1, got {episodes}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise UserError(f"episodes must be in [1, {MAX_EPISODES}], got {episodes}")
+    if render_dir is not None and Path(render_dir).exists() and not Path(render_dir).is_dir():
+        raise UserError(f"--render {str(render_dir)!r} is a file, not a directory")
     config = load_config(run_dir / "config.yaml")
     setup = build(config)
     policy_path = latest_policy(run_dir)
@@ -42,6 +46,8 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
             f"checkpoint {str(policy_path)!r} does not fit the run's config.yaml ({first}); "
             "was config.yaml edited? Restore it or train the run again"
         ) from None
+    if render_dir is not None and not hasattr(setup.envs[0], "save_png"):
+        raise UserError(f"--render: env {config.env!r} cannot draw frames (tag and spread can)")
     envs = [
         make_env(config.env, episodes, setup.device, derive_seed(s, _EVAL), **config.env_kwargs)
         for s in config.seeds

@@ -141,6 +141,36 @@ def adaptive_due(config: TrainConfig, iteration: int) -> bool:
     )
 
 
+def _free_memory(device: torch.device) -> int | None:
+    """Bytes that can still be allocated on ``device`` (None where we cannot tell)."""
+    try:
+        if device.type == "cuda":
+            return int(torch.cuda.mem_get_info(device)[0])
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, RuntimeError, ValueError):
+        pass
+    return None
+
+
+def make_buffer(S: int, capacity: int, N: int, D: int, A: int, device: torch.device):
+    """The replay buffer, or a one-line UserError when ``buffer_size`` cannot fit in memory."""
+    row_bytes = 4 * N * (2 * D + A + 2) + 2 + 8  # obs, next_obs, actions, reward, table; flags, id
+    need, free = S * capacity * row_bytes, _free_memory(device)
+    advice = f"lower buffer_size (now {capacity} rows x {S} seeds)"
+    if free is not None and need > free:
+        raise UserError(
+            f"the replay buffer needs {need / 1e9:.3g} GB but about {free / 1e9:.3g} GB are "
+            f"free on {device}; {advice}"
+        )
+    try:
+        return ReplayBuffer(S, capacity, N, D, A, device)
+    except (RuntimeError, MemoryError):
+        raise UserError(f"the replay buffer ({need / 1e9:.3g} GB) does not fit; {advice}") from None
+
+
 @dataclass
 class Rollout:
     """Per-seed sums over the episodes that ended in an iteration's rollout.
@@ -165,7 +195,7 @@ class Trainer:
         s = self.setup
         env = s.envs[0]
         self.S, self.N, self.E = len(config.seeds), env.n_agents, config.num_envs
-        self.buffer = ReplayBuffer(
+        self.buffer = make_buffer(
             self.S, config.buffer_size, self.N, s.learner.D, s.learner.A, s.device
         )
         dev = s.device
@@ -422,6 +452,8 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
     ``checkpoints/policy_iter_XXXXX.pt`` and, when done, ``finished.json``.
     """
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"--out {str(out_dir)!r} is a file, not a run directory")
     ckpt = out_dir / CHECKPOINT
     if (out_dir / FINISHED).exists() and resume:
         from cptmarl.training.config import load_config

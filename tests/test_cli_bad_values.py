@@ -1,0 +1,200 @@
+"""One check over the whole CLI: every flag of every subcommand, given bad values.
+
+Subcommands and their flags are discovered from the parser (``cli.COMMAND_MODULES`` wired by
+``build_parser``). Each bad value replaces the flag's value in a cheap, valid command line of
+its subcommand; the result must be a non-zero exit status, exactly one line of output, and no
+traceback. Int and float flags get generic bad values from their type, choice flags a value not
+among the choices; the others get the specific values in ``SPECIFIC``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from pathlib import Path
+
+import pytest
+import torch
+
+from cptmarl.cli import COMMAND_MODULES, build_parser, main
+
+HUGE = "100000000000000000000"
+NO_CUDA = [] if torch.cuda.is_available() else ["cuda"]  # asking for a device that is not there
+
+
+def _walk(parser: argparse.ArgumentParser, path: tuple[str, ...] = ()):
+    """``(command path, parser)`` for every subcommand that has no subcommands of its own."""
+    subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    if not subs and path:
+        yield path, parser
+    for action in subs:
+        for name, sub in action.choices.items():
+            yield from _walk(sub, (*path, name))
+
+
+COMMANDS = dict(_walk(build_parser()))
+
+# A valid, cheap command line for every subcommand: positionals, then {flag: [values]}.
+# {run} is a trained run directory, {tmp} a fresh temporary directory.
+BASE: dict[tuple[str, ...], tuple[list[str], dict[str, list[str]]]] = {
+    ("cpt", "value"): ([], {"--outcomes": ["100", "-1e2"], "--probs": ["0.5", "0.5"]}),
+    ("train",): (
+        [],
+        {
+            "--env": ["auction"],
+            "--set": ["env_kwargs.n_bidders=2"],
+            "--iterations": ["1"],
+            "--num-envs": ["2"],
+            "--batch-size": ["2"],
+            "--updates": ["1"],
+            "--out": ["{tmp}/new-run"],
+            "--quiet": [],
+        },
+    ),
+    ("evaluate",): (["{run}"], {"--episodes": ["1"]}),
+    ("presets",): ([], {}),
+    ("reproduce",): ([], {"--profile": ["tiny"], "--only": ["fig5"], "--out": ["{tmp}/rep"]}),
+}
+
+# Bad values for flags whose type does not say what is bad, and extra ones for typed flags.
+SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
+    (("cpt", "value"), "--outcomes"): ["1e400", "1", "1 2 3"],
+    (("cpt", "value"), "--probs"): ["0.5", "0.7 0.7", "-0.5 1.5", "1/0 1"],
+    (("cpt", "value"), "--preset"): ["bogus", ""],
+    (("cpt", "value"), "--alpha"): ["0", "-1"],
+    (("cpt", "value"), "--lam"): ["0", "-1e-3"],
+    (("cpt", "value"), "--gamma"): ["0.1", "-1"],
+    (("cpt", "value"), "--pwl-gain"): ["1", "1 2 3 4 5 6 7 8 9 10"],
+    (("cpt", "value"), "--pwl-loss"): ["1"],
+    (("train",), "--env"): ["bogus", "", "nope_pkg.mod:make", "a:b:c", "examples.my_env:nope"],
+    (("train",), "--config"): ["{tmp}/missing.yaml", "no-such-preset", "{tmp}", "{bad_yaml}"],
+    (("train",), "--device"): ["tpu", "cuda:x", ""]
+    + ([] if torch.cuda.is_available() else ["cuda"]),
+    (("train",), "--agents"): ["bogus", ""],
+    (("train",), "--set"): [
+        "novalue",
+        "bogus=1",
+        "=1",
+        "lr_actor=abc",
+        "lr_actor=-3e-4",
+        "iterations.x=1",
+        "seeds=[a]",
+        "tensorboard=yes",
+        "buffer_size=1e15",
+        "env_kwargs={nope: 1}",
+        "hidden=[0]",
+    ],
+    (("train",), "--out"): ["{file}", ""],
+    (("train",), "--num-envs"): ["0", HUGE],
+    (("train",), "--batch-size"): ["0", HUGE],
+    (("train",), "--threads"): ["0", HUGE],
+    (("train",), "--seeds"): ["1 1"],
+    (("evaluate",), "run_dir"): ["{tmp}/missing", "{file}", "{tmp}"],
+    (("evaluate",), "--episodes"): ["0", HUGE],
+    (("evaluate",), "--render"): ["{file}"],
+    (("presets",), "name"): ["bogus", ""],
+    (("reproduce",), "--seeds"): ["0", HUGE],
+    (("reproduce",), "--only"): ["fig99", ",", "fig5,nope"],
+    (("reproduce",), "--out"): ["{file}"],
+    (("reproduce",), "--jobs"): ["0"],
+}
+
+GENERIC = {
+    int: ["abc", "1.5", "-3", "1e3x"],
+    float: ["abc", "nan", "inf", "-inf", "1e999"],
+}
+
+
+def _flag_name(action: argparse.Action) -> str:
+    return action.option_strings[-1] if action.option_strings else action.dest
+
+
+def _is_number_type(action: argparse.Action):
+    if action.type in GENERIC:
+        return action.type
+    if getattr(action.type, "__name__", "") in ("_number", "_finite"):  # cpt value's numbers
+        return float
+    return None
+
+
+def cases():
+    for path, parser in COMMANDS.items():
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction) or action.nargs == 0:
+                continue  # help and on/off switches take no value
+            flag = _flag_name(action)
+            values = list(SPECIFIC.get((path, flag), []))
+            kind = _is_number_type(action)
+            if kind is not None:
+                values += GENERIC[kind]
+            if action.choices is not None:
+                values.append("bogus-choice")
+            for value in values:
+                yield pytest.param(path, flag, value, id=f"{' '.join(path)} {flag}={value!r}")
+
+
+def test_every_subcommand_has_a_base_command_line_and_every_flag_bad_values():
+    built = [m for m in COMMAND_MODULES if importlib.util.find_spec(f"cptmarl.commands.{m}")]
+    assert set(built) <= {p[0] for p in COMMANDS}, "a command module registered no subcommand"
+    missing = [p for p in COMMANDS if p not in BASE]
+    assert not missing, f"add a cheap valid command line for {missing} to BASE in this file"
+    untested = []
+    for path, parser in COMMANDS.items():
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction) or action.nargs == 0:
+                continue
+            flag = _flag_name(action)
+            typed = _is_number_type(action) or action.choices is not None
+            if not typed and (path, flag) not in SPECIFIC:
+                untested.append(f"{' '.join(path)} {flag}")
+    assert not untested, f"give bad values for {untested} in SPECIFIC"
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory) -> Path:
+    run = tmp_path_factory.mktemp("cli") / "run"
+    argv = ["train", "--env", "auction", "--set", "env_kwargs.n_bidders=2", "--iterations", "1"]
+    argv += ["--num-envs", "2", "--batch-size", "2", "--updates", "1", "--quiet"]
+    assert main([*argv, "--out", str(run)]) == 0
+    return run
+
+
+@pytest.mark.parametrize("path, flag, value", list(cases()))
+def test_bad_value_is_one_line_and_non_zero(path, flag, value, trained_run, tmp_path, capsys):
+    capsys.readouterr()
+    (tmp_path / "a-file").write_text("not a directory")
+    (tmp_path / "bad.yaml").write_text("lr_actor: [unclosed\n")
+    fill = {
+        "{tmp}": str(tmp_path),
+        "{run}": str(trained_run),
+        "{file}": str(tmp_path / "a-file"),
+        "{bad_yaml}": str(tmp_path / "bad.yaml"),
+    }
+
+    def sub(text: str) -> str:
+        for k, v in fill.items():
+            text = text.replace(k, v)
+        return text
+
+    positionals, options = BASE[path]
+    positionals = list(positionals)
+    options = {k: list(v) for k, v in options.items()}
+    bad = sub(value).split(" ") if " " in value else [sub(value)]
+    parser = COMMANDS[path]
+    action = next(a for a in parser._actions if _flag_name(a) == flag)
+    if action.option_strings:
+        options[flag] = bad
+    else:
+        index = [_flag_name(a) for a in parser._actions if not a.option_strings].index(flag)
+        positionals[index : index + 1] = bad
+    argv = [*path, *map(sub, positionals)]
+    for f, vals in options.items():
+        argv += [f, *map(sub, vals)]
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        code = exc.code
+    out = capsys.readouterr()
+    text = (out.out + out.err).strip()
+    assert code not in (0, None), f"accepted: {argv}\n{text}"
+    assert "Traceback" not in text and len(text.splitlines()) == 1, f"{argv}\n{text}"
