@@ -30,6 +30,8 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/cpt_estimate.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/envs.py
 	$(BIN)/python benchmarks/learner.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache
