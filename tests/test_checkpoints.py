@@ -258,3 +258,26 @@ def test_kill_9_at_a_random_point_then_resume_is_exact(tmp_path):
     assert len(full) == len(seeds) * iterations
     assert resumed == full, where
     assert not list((run / "checkpoints").glob(".*.tmp"))
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_resume_on_cuda_loads_generator_states_on_the_cpu(tmp_path, monkeypatch):
+    from cptmarl.training.runner import Trainer
+
+    c = tiny(device="cuda", iterations=4, checkpoint_every=2)
+    original, calls = Trainer.run_iteration, {"n": 0}
+
+    def interrupted(self):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return original(self)
+
+    monkeypatch.setattr(Trainer, "run_iteration", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(c, tmp_path / "r", progress=False)
+    monkeypatch.setattr(Trainer, "run_iteration", original)
+    train(c, tmp_path / "r", resume=True, progress=False)
+    assert len(_rows(tmp_path / "r/metrics.csv")) == 2 * 4
+    assert io.load_checkpoint(tmp_path / "r", "cuda")["actor"]
