@@ -174,3 +174,40 @@ def test_cli_with_generated_set_strings(tmp_path, pairs):
         lines = err.getvalue().strip().splitlines()
         assert code == 2 and len(lines) == 1 and "Traceback" not in err.getvalue(), err.getvalue()
     assert not (tmp_path / "never").exists()
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(st.dictionaries(st.one_of(st.sampled_from(KEYS), st.text(max_size=6)), SCALARS, max_size=5))
+def test_cli_with_generated_config_files(tmp_path, mapping):
+    path = tmp_path / "generated.yaml"
+    path.write_text("".join(f"{k}: {v}\n" for k, v in mapping.items()), encoding="utf-8")
+    argv = ["train", "--config", str(path), "--out", str(tmp_path / "never"), "--print-config"]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(argv)
+    if code == 0:
+        assert isinstance(load_config(yamlio.loads(out.getvalue())), TrainConfig)
+    else:
+        lines = err.getvalue().strip().splitlines()
+        assert code == 2 and len(lines) == 1 and "Traceback" not in err.getvalue(), err.getvalue()
+
+
+def _notations(x: float) -> st.SearchStrategy[str]:
+    return st.sampled_from([repr(x), f"{x:e}", f"{x:E}", f"{x:.3e}", f"{x:+.6g}", f"{x:.17g}"])
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.floats(-1e12, 1e12, allow_nan=False).flatmap(_notations),
+    st.floats(-1e12, 1e12, allow_nan=False).flatmap(_notations),
+)
+def test_cpt_value_takes_numbers_in_any_notation(a, b):
+    import json
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        code = main(["cpt", "value", "--outcomes", a, b, "--probs", "1/2", "1/2", "--json"])
+    assert code == 0
+    assert json.loads(out.getvalue())["outcomes"] == [float(a), float(b)]
