@@ -107,6 +107,13 @@ def main() -> None:
     ]
     for label, r in rows:
         lines.append(f"| {label} | {r:,.0f} | {r * N_COPIES:,.0f} |")
+    lines += [
+        "",
+        "SuperSuit is not a dependency of cptmarl (it did not pay here, see docs/envs.md); to "
+        "measure it, install it beside cptmarl (`pip install supersuit`) and rerun. With the "
+        "learner in the main process and only 2 cores, worker processes have nothing to win; "
+        "on many idle cores and an expensive env they would.",
+    ]
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
