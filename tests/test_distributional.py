@@ -132,10 +132,9 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
     cfg = auction(agents=[TK92, {"policy": {"checkpoint": str(src), "agent": "bidder_1"}}])
     t = Trainer(cfg)
     s = Trainer(auction(variant="maddpg", agents="neutral"))
-    from cptmarl.training.evaluate import latest_policy
     from cptmarl.training.io import load_checkpoint
 
-    s.setup.learner.actor.load_state_dict(load_checkpoint(latest_policy(src))["actor"])
+    s.setup.learner.actor.load_state_dict(load_checkpoint(src)["actor"])
     obs = torch.rand(1, 2, 5, 1)
     want = s.setup.learner.act(obs)[0, 1]
     got = t.setup.learner.act(obs, sigma=0.3, generators=t.noise_gens)[0, 1]
@@ -151,6 +150,7 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
         ({"agents": [TK92, {"policy": {"linear": -1}}]}, "linear needs a slope >= 0"),
         ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),
         ({"agents": [TK92, {"policy": {"checkpoint": "/nope", "agent": "x"}}]}, "does not exist"),
+        ({"agents": [TK92, {"policy": {"checkpoint": "/tmp"}}]}, "checkpoint: RUN_DIR, agent"),
         (
             {"env": "spread", "env_kwargs": {"n_agents": 2}, "agents": [TK92, {"policy": "bne"}]},
             "has no named fixed policies",
@@ -229,3 +229,12 @@ def test_reference_point_reaches_the_learner():
     assert torch.equal(ref.view(-1), torch.tensor([10.0, 0.0]))
     t.run_iteration()
     assert Trainer(auction()).setup.learner.profiles.params.ref == 0.0  # fast path kept
+
+
+def test_checkpoint_policy_of_a_fixed_agent_is_refused(tmp_path):
+    src = train(auction(), tmp_path / "src", False)  # bidder_1 follows bne there
+    spec = {"checkpoint": str(src), "agent": "bidder_1"}
+    with pytest.raises(UserError, match="follows a fixed policy there"):
+        Trainer(auction(agents=[TK92, {"policy": spec}]))
+    with pytest.raises(UserError, match="has no agent 'bidder_7'"):
+        Trainer(auction(agents=[TK92, {"policy": {**spec, "agent": "bidder_7"}}]))

@@ -57,35 +57,38 @@ def checkpoint_policy(
     spec: Mapping[str, Any], obs_dim: int, action_dim: int, device: torch.device
 ) -> Callable[[torch.Tensor], torch.Tensor]:
     """The actor of ``spec["agent"]`` in run ``spec["checkpoint"]`` as a frozen policy."""
-    from cptmarl.training.evaluate import latest_policy
     from cptmarl.training.io import load_checkpoint
 
     run_dir = Path(str(spec["checkpoint"]))
     where = f"policy checkpoint {str(run_dir)!r}"
     if not run_dir.is_dir():
         raise UserError(f"{where} does not exist; give the directory of a finished training run")
-    state = load_checkpoint(latest_policy(run_dir), device)
-    config = state["config"]
-    names = _agent_names(run_dir)
+    state = load_checkpoint(run_dir, device)  # a run directory: its latest policy file
+    if "agent_names" not in state:
+        raise UserError(f"{where} was written by cptmarl 0.1; train it again to use its policy")
+    names, seeds = list(state["agent_names"]), list(state["seeds"])
+    owners = list(state.get("network_agents", names))
     agent = str(spec["agent"])
     if agent not in names:
         raise UserError(f"{where} has no agent {agent!r}; its agents: {', '.join(names)}")
-    seeds = list(config["seeds"])
+    if agent not in owners:
+        raise UserError(f"{where}: agent {agent!r} follows a fixed policy there; it has no actor")
     seed = spec.get("seed", seeds[0])
     if seed not in seeds:
         raise UserError(f"{where} has no seed {seed!r}; its seeds: {seeds}")
-    group = seeds.index(seed) * len(names) + names.index(agent)
-    layers = sum(1 for k in state["actor"] if k.startswith("weights."))
-    in_dim = state["actor"]["weights.0"].shape[1]
-    out_dim = state["actor"][f"weights.{layers - 1}"].shape[2]
-    src_obs, src_act = _agent_sizes(run_dir, agent)
+    i = names.index(agent)
+    src_obs, src_act = int(state["obs_dims"][i]), int(state["action_dims"][i])
     if (src_obs, src_act) != (obs_dim, action_dim):
         raise UserError(
             f"{where}: agent {agent!r} observes {src_obs} and acts with {src_act} numbers, "
             f"but this env's agent needs {obs_dim} and {action_dim}"
         )
-    net = StackedMLP(1, in_dim, tuple(config["hidden"]), out_dim, True, None, device)
-    net.load_state_dict({k: v[group : group + 1] for k, v in state["actor"].items()})
+    group = seeds.index(seed) * len(owners) + owners.index(agent)
+    actor = state["actor"]
+    layers = sum(1 for k in actor if k.startswith("weights."))
+    in_dim, out_dim = actor["weights.0"].shape[1], actor[f"weights.{layers - 1}"].shape[2]
+    net = StackedMLP(1, in_dim, tuple(state["config"]["hidden"]), out_dim, True, None, device)
+    net.load_state_dict({k: v[group : group + 1] for k, v in actor.items()})
     net.requires_grad_(False)
 
     def run(obs: torch.Tensor) -> torch.Tensor:
@@ -94,24 +97,3 @@ def checkpoint_policy(
         return net(x.reshape(1, -1, in_dim)).reshape(*lead, out_dim)[..., :action_dim]
 
     return run
-
-
-def _agents_json(run_dir: Path) -> list[dict[str, Any]]:
-    import json
-
-    path = run_dir / "agents.json"
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError):
-        raise UserError(f"{str(path)!r} is missing or damaged; is this a training run?") from None
-
-
-def _agent_names(run_dir: Path) -> list[str]:
-    return [a["name"] for a in _agents_json(run_dir)]
-
-
-def _agent_sizes(run_dir: Path, agent: str) -> tuple[int, int]:
-    for a in _agents_json(run_dir):
-        if a["name"] == agent:
-            return int(a.get("obs_dim", -1)), int(a.get("action_dim", -1))
-    raise AssertionError("unreachable: agent checked before")

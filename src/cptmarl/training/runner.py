@@ -32,9 +32,10 @@ from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibi
 from cptmarl.training.config import TrainConfig, dump_config
 from cptmarl.training.fixed_policies import resolve_fixed_policies
 from cptmarl.training.io import (
-    atomic_torch_save,
     atomic_write_csv,
     atomic_write_json,
+    load_checkpoint,
+    save_checkpoint,
 )
 
 CHECKPOINT = "checkpoints/last.pt"
@@ -147,6 +148,36 @@ def adaptive_due(config: TrainConfig, iteration: int) -> bool:
     )
 
 
+def _free_memory(device: torch.device) -> int | None:
+    """Bytes that can still be allocated on ``device`` (None where we cannot tell)."""
+    try:
+        if device.type == "cuda":
+            return int(torch.cuda.mem_get_info(device)[0])
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, RuntimeError, ValueError):
+        pass
+    return None
+
+
+def make_buffer(S: int, capacity: int, N: int, D: int, A: int, device: torch.device):
+    """The replay buffer, or a one-line UserError when ``buffer_size`` cannot fit in memory."""
+    row_bytes = 4 * N * (2 * D + A + 2) + 2 + 8  # obs, next_obs, actions, reward, table; flags, id
+    need, free = S * capacity * row_bytes, _free_memory(device)
+    advice = f"lower buffer_size (now {capacity} rows x {S} seeds)"
+    if free is not None and need > free:
+        raise UserError(
+            f"the replay buffer needs {need / 1e9:.3g} GB but about {free / 1e9:.3g} GB are "
+            f"free on {device}; {advice}"
+        )
+    try:
+        return ReplayBuffer(S, capacity, N, D, A, device)
+    except (RuntimeError, MemoryError):
+        raise UserError(f"the replay buffer ({need / 1e9:.3g} GB) does not fit; {advice}") from None
+
+
 @dataclass
 class Rollout:
     """Per-seed sums over the episodes that ended in an iteration's rollout.
@@ -171,7 +202,7 @@ class Trainer:
         s = self.setup
         env = s.envs[0]
         self.S, self.N, self.E = len(config.seeds), env.n_agents, config.num_envs
-        self.buffer = ReplayBuffer(
+        self.buffer = make_buffer(
             self.S, config.buffer_size, self.N, s.learner.D, s.learner.A, s.device
         )
         dev = s.device
@@ -383,16 +414,50 @@ class Trainer:
         self.rows = list(state["rows"])
 
 
+def network_agents(learner: CPTMADDPG) -> list[int]:
+    """Indices of the agents that own networks in ``learner`` (per seed, in stacking order)."""
+    idx = learner.net_index
+    return list(range(learner.N)) if idx is None else [int(i) for i in idx]
+
+
 def save_policy(trainer: Trainer, path: Path) -> None:
-    """Actors only (small): what evaluation needs."""
-    atomic_torch_save(
+    """Actors only (small): what evaluation and fixed-policy agents need."""
+    env, learner = trainer.setup.envs[0], trainer.setup.learner
+    save_checkpoint(
         path,
+        "policy",
         {
             "iteration": trainer.iteration,
-            "actor": trainer.setup.learner.actor.state_dict(),
+            "actor": learner.actor.state_dict(),
             "config": trainer.config.to_dict(),
+            "agent_names": list(trainer.setup.agent_names),
+            # agents whose actors the stacked "actor" holds, per seed, in this order
+            "network_agents": [trainer.setup.agent_names[i] for i in network_agents(learner)],
+            "seeds": list(trainer.config.seeds),
+            "obs_dims": [int(d) for d in env.obs_dims],
+            "action_dims": [int(d) for d in env.action_dims],
         },
     )
+
+
+def resume_from(trainer: Trainer, ckpt: Path) -> None:
+    """Load ``ckpt`` into ``trainer``; a damaged or foreign file is a one-line UserError."""
+    state = load_checkpoint(ckpt, "cpu")  # generator states must stay on the CPU
+    if state["kind"] != "trainer":
+        raise UserError(f"{str(ckpt)!r} is a {state['kind']} checkpoint, not a training state")
+    if state["config"] != trainer.config.to_dict():
+        raise UserError(
+            f"{str(ckpt)!r} was written with a different config; resume with "
+            "the same settings (see its config.yaml)"
+        )
+    try:
+        trainer.load_state_dict(state)
+    except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise UserError(
+            f"checkpoint {str(ckpt)!r} does not fit this run ({first}); train the run again "
+            "into a new --out"
+        ) from None
 
 
 def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bool = True) -> Path:
@@ -403,6 +468,8 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
     ``checkpoints/policy_iter_XXXXX.pt`` and, when done, ``finished.json``.
     """
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UserError(f"--out {str(out_dir)!r} is a file, not a run directory")
     ckpt = out_dir / CHECKPOINT
     if (out_dir / FINISHED).exists() and resume:
         from cptmarl.training.config import load_config
@@ -420,13 +487,9 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
         )
     trainer = Trainer(config)
     if resume and ckpt.exists():
-        state = torch.load(ckpt, map_location=trainer.setup.device, weights_only=False)
-        if state["config"] != config.to_dict():
-            raise UserError(
-                f"{str(ckpt)!r} was written with a different config; resume with "
-                "the same settings (see its config.yaml)"
-            )
-        trainer.load_state_dict(state)
+        resume_from(trainer, ckpt)
+        for stale in ckpt.parent.glob(".*.tmp"):  # half-written files of a killed run
+            stale.unlink(missing_ok=True)
     out_dir.mkdir(parents=True, exist_ok=True)
     dump_config(config, out_dir / "config.yaml")
     env0 = trainer.setup.envs[0]
@@ -447,7 +510,7 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
                         writer.add_scalar(key, value, rows[0]["iteration"])
             done = trainer.iteration
             if done % config.checkpoint_every == 0 or done == config.iterations:
-                atomic_torch_save(ckpt, trainer.state_dict())
+                save_checkpoint(ckpt, "trainer", trainer.state_dict())
                 save_policy(trainer, out_dir / f"checkpoints/policy_iter_{done:05d}.pt")
                 last_saved = done
             if bar is not None:
@@ -466,7 +529,7 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
     if bar is not None:
         bar.close()
     if config.iterations == 0:
-        atomic_torch_save(ckpt, trainer.state_dict())
+        save_checkpoint(ckpt, "trainer", trainer.state_dict())
         save_policy(trainer, out_dir / "checkpoints/policy_iter_00000.pt")
     atomic_write_json(
         out_dir / FINISHED,
