@@ -4,7 +4,8 @@
     python benchmarks/learner.py --skip-run      # only the update micro-benchmark
 
 Writes benchmarks/results/learner.md. Targets (2 cores): stacked >= 1.2x the loop at batch 1024;
-5 stacked seeds <= 0.8x the time per seed-update of one seed; a paper-scale Simple Spread run
+5 stacked seeds <= 0.8x the time per seed-update of one seed; a distributional update <= 1.5x a
+cpt update; a paper-scale Simple Spread run
 (200 iterations x (1000 frames + 100 updates at batch 128)) <= 120 s for one seed.
 """
 
@@ -22,9 +23,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from loop_maddpg import LoopMADDPG  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
+from cptmarl.agents.distributional import DistributionalCPTMADDPG  # noqa: E402
 from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec  # noqa: E402
 from cptmarl.agents.replay import Batch  # noqa: E402
 from cptmarl.agents.risk import AgentRisk, build_profiles  # noqa: E402
+from cptmarl.cpt import CPTParams  # noqa: E402
 
 N, D, A = 3, 14, 2  # our Simple Spread with 3 agents: 14 observations, 2 actions each
 
@@ -52,9 +55,11 @@ def time_it(fn, repeats: int, warmup: int = 5) -> float:
 
 
 def stacked_update_s(S: int, B: int, variant: str, repeats: int) -> float:
-    risks = [AgentRisk(None)] * N
+    # CPT variants with TK92 agents (their CPT pieces run); maddpg with neutral ones
+    risks = [AgentRisk(None if variant == "maddpg" else CPTParams.tk92())] * N
     spec = LearnerSpec(n_seeds=S, obs_dims=(D,) * N, action_dims=(A,) * N, variant=variant)
-    learner = CPTMADDPG(
+    cls = DistributionalCPTMADDPG if variant == "distributional" else CPTMADDPG
+    learner = cls(
         spec,
         build_profiles(risks, S, torch.ones(N, N)),
         [torch.Generator().manual_seed(s) for s in range(S)],
@@ -120,8 +125,9 @@ def main() -> None:
         "(our Simple Spread sizes: 14 obs, 2 actions; MLP 128-128; random batches).",
         "",
         "| batch | loop, 1 seed (ms) | stacked, 1 seed (ms) | speed-up | stacked 5 seeds, "
-        "per seed-update (ms) | ratio to 1 seed | stacked 1 seed, CPT variant (ms) |",
-        "|---|---|---|---|---|---|---|",
+        "per seed-update (ms) | ratio to 1 seed | stacked 1 seed, CPT variant (ms) | "
+        "distributional, 64 atoms (ms) | distributional / CPT |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     verdicts = []
     for B in (128, 1024):
@@ -129,16 +135,20 @@ def main() -> None:
         one = stacked_update_s(1, B, "maddpg", args.repeats)
         five = stacked_update_s(5, B, "maddpg", args.repeats) / 5
         cpt = stacked_update_s(1, B, "cpt", args.repeats)
+        dist = stacked_update_s(1, B, "distributional", args.repeats)
         lines.append(
             f"| {B} | {loop * 1e3:.2f} | {one * 1e3:.2f} | {loop / one:.2f}x | "
-            f"{five * 1e3:.2f} | {five / one:.2f} | {cpt * 1e3:.2f} |"
+            f"{five * 1e3:.2f} | {five / one:.2f} | {cpt * 1e3:.2f} | {dist * 1e3:.2f} | "
+            f"{dist / cpt:.2f}x |"
         )
         print(lines[-1], flush=True)
         verdicts.append(
             f"batch {B}: stacked vs loop {loop / one:.2f}x (target >= 1.2x: "
             f"{'met' if loop / one >= 1.2 else 'missed'}); 5 stacked seeds cost "
             f"{five / one:.2f} of one seed per seed-update (target <= 0.8: "
-            f"{'met' if five / one <= 0.8 else 'missed'})"
+            f"{'met' if five / one <= 0.8 else 'missed'}); one distributional update (TK92, "
+            f"64 atoms, critic on own observation and action) costs {dist / cpt:.2f}x a cpt "
+            f"update (target <= 1.5x: {'met' if dist / cpt <= 1.5 else 'missed'})"
         )
     lines += ["", "Targets:", "", *[f"- {v}" for v in verdicts]]
     if not args.skip_run:

@@ -54,6 +54,7 @@ BASE: dict[tuple[str, ...], tuple[list[str], dict[str, list[str]]]] = {
     ("evaluate",): (["{run}"], {"--episodes": ["1"]}),
     ("presets",): ([], {}),
     ("reproduce",): ([], {"--profile": ["tiny"], "--only": ["fig5"], "--out": ["{tmp}/rep"]}),
+    ("sweep",): (["{tiny_sweep}"], {"--out": ["{tmp}/sweep"]}),
 }
 
 # Bad values for flags whose type does not say what is bad, and extra ones for typed flags.
@@ -97,6 +98,14 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
     (("reproduce",), "--only"): ["fig99", ",", "fig5,nope"],
     (("reproduce",), "--out"): ["{file}"],
     (("reproduce",), "--jobs"): ["0"],
+    (("reproduce",), "--address"): ["no-port", "127.0.0.1:1"],
+    (("sweep",), "file"): ["{tmp}/missing.yaml", "{bad_yaml}", "{tmp}"],
+    (("sweep",), "--out"): ["{file}", ""],
+    (("sweep",), "--address"): ["", "no-port", "127.0.0.1:1"],
+    (("sweep",), "--max-concurrent"): ["0"],
+    (("sweep",), "--num-cpus"): ["0"],
+    (("sweep",), "--seeds"): ["1 1", "-1"],
+    (("sweep",), "--retries"): ["-1"],
 }
 
 GENERIC = {
@@ -169,6 +178,7 @@ def test_bad_value_is_one_line_and_non_zero(path, flag, value, trained_run, tmp_
         "{run}": str(trained_run),
         "{file}": str(tmp_path / "a-file"),
         "{bad_yaml}": str(tmp_path / "bad.yaml"),
+        "{tiny_sweep}": str(Path(__file__).resolve().parents[1] / "examples/sweeps/tiny.yaml"),
     }
 
     def sub(text: str) -> str:

@@ -172,8 +172,9 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         inp = torch.cat([x.unsqueeze(1).expand(-1, a_joint.shape[1], -1, -1), a_joint], dim=-1)
         return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self.spec.n_quantiles)
 
-    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        """One quantile-critic step, one actor step and a Polyak update for every network.
+    def update(self, batch: Batch, train_actor: bool = True) -> dict[str, torch.Tensor]:
+        """One quantile-critic step, one actor step (unless ``train_actor`` is False) and a
+        Polyak update for every network.
 
         Returns device tensors: ``critic_loss``, ``actor_loss`` (minus the CPT value or mean of
         the predicted distribution at the actor's action), ``phi`` (the same CPT value, for
@@ -199,7 +200,8 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             z_pi = self._atoms(self.critic, obs, mu, actions)
         value = atoms_value(z_pi, self._learner_params(), self._learners(self.profiles.is_cpt))
         actor_loss = -value.mean(-1)  # [S, L]
-        self._optimise(self.actor_opt, self.actor, actor_loss)
+        if train_actor:  # False during the critic's warm-up: the loss is logged, not used
+            self._optimise(self.actor_opt, self.actor, actor_loss)
         self._track_targets()
         value = self._per_agent(value.detach().mean(-1))
         return {

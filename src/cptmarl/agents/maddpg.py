@@ -252,8 +252,9 @@ class CPTMADDPG:
                 return self.adaptive.params()
         return self.profiles.params
 
-    def update(self, batch: Batch) -> dict[str, torch.Tensor]:
-        """One critic step, one actor step and a Polyak update for every agent of every seed.
+    def update(self, batch: Batch, train_actor: bool = True) -> dict[str, torch.Tensor]:
+        """One critic step, one actor step (unless ``train_actor`` is False) and a Polyak
+        update for every agent of every seed.
 
         Returns device tensors (no host sync): ``critic_loss``, ``actor_loss``, ``phi``,
         ``scale`` (all ``[S, N]``) and ``clipped`` (scalar count).
@@ -294,7 +295,8 @@ class CPTMADDPG:
         with frozen(self.critic):  # no critic weight gradients from the actor loss
             q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
         actor_loss = self._masked(-(scale * q_pi.mean(-1)))  # [S, N]
-        self._optimise(self.actor_opt, self.actor, actor_loss)
+        if train_actor:  # False during the critic's warm-up: the loss is logged, not used
+            self._optimise(self.actor_opt, self.actor, actor_loss)
         self._track_targets()
         return {
             "critic_loss": critic_loss.detach(),

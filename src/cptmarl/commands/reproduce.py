@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+
+from cptmarl.commands.arguments import directory_path
 
 
 def register(subparsers) -> None:
@@ -31,7 +32,7 @@ def register(subparsers) -> None:
         help="seeds per variant (default: paper 5, quick 3, tiny 2)",
     )
     parser.add_argument("--only", default=None, help="comma-separated figures, e.g. fig2,fig5")
-    parser.add_argument("--out", required=True, type=Path, help="output directory")
+    parser.add_argument("--out", required=True, type=directory_path, help="output directory")
     parser.add_argument(
         "--jobs",
         type=int,
@@ -58,14 +59,16 @@ def run(args: argparse.Namespace) -> int:
     from cptmarl.reproduction.reproduce import reproduce, verdict_counts
 
     executor = None
-    if args.address and args.backend != "ray":
+    if args.address is not None and args.backend != "ray":
         raise UserError("--address needs --backend ray")
     if args.backend == "ray":
         import functools
 
-        from cptmarl.sweeps.ray_backend import import_ray, run_calls
+        from cptmarl.sweeps.ray_backend import check_address, import_ray, run_calls
 
         import_ray()
+        if args.address is not None:
+            check_address(args.address)
         executor = functools.partial(
             run_calls,
             storage=args.out / "ray",

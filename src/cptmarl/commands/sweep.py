@@ -7,6 +7,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from cptmarl.commands.arguments import directory_path
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -22,7 +24,7 @@ def register(subparsers) -> None:
         ),
     )
     p.add_argument("file", type=Path, help="sweep file (YAML; see docs/sweeps.md)")
-    p.add_argument("--out", required=True, type=Path, help="sweep directory")
+    p.add_argument("--out", required=True, type=directory_path, help="sweep directory")
     p.add_argument(
         "--address",
         default=None,

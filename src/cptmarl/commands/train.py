@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+
+from cptmarl.commands.arguments import directory_path
 
 # Flags that map one-to-one onto config keys (None = not given, the config decides).
 _FLAG_KEYS = {
@@ -61,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="override any config key (YAML value; dotted keys for nested ones)",
     )
     p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events")
-    p.add_argument("--out", required=True, type=Path, help="run directory")
+    p.add_argument("--out", required=True, type=directory_path, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument(

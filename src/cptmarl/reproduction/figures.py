@@ -201,6 +201,15 @@ def _fig5(runs, out_dir):
         )
     else:
         note.append("auction-neutral has no bids.csv")
+    dist = runs.get("auction-cpt-distributional")
+    if dist is not None and dist.bids is not None:
+        _curve(
+            ax,
+            dist.bids["value"],
+            fnd._mean_bid(dist.bids, fnd.cpt_agents(dist)),
+            "CPT bidders, distributional (ours)",
+            COLORS[3],
+        )
     grid = np.linspace(0.0, vmax, 101)
     ax.plot(grid, fnd.bne_bid(grid, n_bidders), "k:", label=f"Bayes-Nash (N-1)v/N, N={n_bidders}")
     ax.set_title("Learned bid functions (mean, 95% band over seeds)", fontsize=10)

@@ -309,8 +309,8 @@ def modal_bid_fraction(bids_row: np.ndarray, v_max: float, bins: int = BID_BINS)
     return float((edges[k] + edges[k + 1]) / 2.0 / v_max)
 
 
-def _f7(runs):
-    run = runs["auction-cpt"]
+def _f7(runs, preset: str = "auction-cpt"):
+    run = runs[preset]
     bids = _bid_groups(run)
     cpt, neu = cpt_agents(run), neutral_agents(run)
     bc, bn = _mean_bid(bids, cpt), _mean_bid(bids, neu)
@@ -326,8 +326,8 @@ def _f7(runs):
     return [stats.bootstrap(shift), stats.bootstrap(modal)], details
 
 
-def _f8(runs):
-    run = runs["auction-cpt"]
+def _f8(runs, preset: str = "auction-cpt"):
+    run = runs[preset]
     rc = run.group_reward(cpt_agents(run))
     rn = run.group_reward(neutral_agents(run))
     gap = rc - rn
@@ -580,6 +580,20 @@ def _build() -> list[Finding]:
             (_lt(BNE_TOLERANCE),),
         )
     )
+    # F7 and F8 again on the distributional variant's auction (ours; same statistics and rules)
+    for paper in [x for x in f if x.id in ("F7", "F8")]:
+        compute = _f7 if paper.id == "F7" else _f8
+        f.append(
+            Finding(
+                f"{paper.id}-dist",
+                f"(ours: the distributional variant as an extra arm) {paper.claim}",
+                paper.figure,
+                ("auction-cpt-distributional",),
+                paper.definition,
+                lambda runs, c=compute: c(runs, "auction-cpt-distributional"),
+                paper.decide,
+            )
+        )
     f.extend(theory_checks.build(Finding, _gt, _lt))
     return f
 

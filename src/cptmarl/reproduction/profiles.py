@@ -31,12 +31,12 @@ EXPERIMENTS: dict[str, tuple[str, tuple[str, ...]]] = {
         ),
     ),
     "fig5": (
-        "Auction: learned bid functions and bid distribution",
-        ("auction-cpt", "auction-neutral"),
+        "Auction: learned bid functions and bid distribution (+ our distributional arm)",
+        ("auction-cpt", "auction-neutral", "auction-cpt-distributional"),
     ),
     "fig6": (
-        "Auction: CPT vs neutral bidders' rewards over training",
-        ("auction-cpt", "auction-neutral"),
+        "Auction: CPT vs neutral bidders' rewards over training (+ our distributional arm)",
+        ("auction-cpt", "auction-neutral", "auction-cpt-distributional"),
     ),
     "fig7": (
         "Simple Spread final frames: baseline vs extreme CPT",

@@ -95,6 +95,18 @@ def build_blocks(rep) -> list[Block]:
             rows,
         )
     )
+    if any(r.id.startswith("T") and r.id != "T1" for r in rep.findings):
+        b.append(
+            (
+                "p",
+                "T1′–T5 are our theory checks of the `distributional` variant, not the paper's "
+                "findings: learned bids and choices against curves computed exactly by "
+                "`cptmarl.theory` and `cptmarl.envs.lottery`. T5 says which specification the "
+                "paper's overbidding claim (F7) needs: with reference point 0 a CPT bidder's best "
+                "response lies *below* Bayes–Nash (T2), and only a reference point above 0 "
+                "(losing is then a loss) puts it above.",
+            )
+        )
     details = [f"{r.id}: {r.details}" for r in rep.findings if r.details]
     if details:
         b.append(("h", 3, "Per-seed numbers behind each finding"))

@@ -200,11 +200,20 @@ def run_sweep(
     t0 = time.perf_counter()
     import_ray()  # the one-line "install the extra" error before any work
     out_dir = Path(out_dir)
+    if out_dir.exists() and not (
+        out_dir.is_dir() and (not any(out_dir.iterdir()) or (out_dir / "sweep.json").exists())
+    ):
+        raise UserError(
+            f"--out {str(out_dir)!r} is neither new, empty nor an earlier sweep's directory "
+            "(no sweep.json); choose another --out"
+        )
     if max_concurrent is not None and max_concurrent < 1:
         raise UserError(f"--max-concurrent must be >= 1, got {max_concurrent}")
+    if num_cpus is not None and num_cpus < 1:  # Ray would start and never schedule a trial
+        raise UserError(f"--num-cpus must be >= 1, got {num_cpus}")
     if retries is not None and retries < 0:
         raise UserError(f"--retries must be >= 0, got {retries}")
-    if address:
+    if address is not None:
         from cptmarl.sweeps.ray_backend import check_address
 
         check_address(address)

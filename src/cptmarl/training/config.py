@@ -58,6 +58,9 @@ class TrainConfig:
     gamma: float = 0.99
     tau: float = 0.01
     hidden: tuple[int, ...] = (128, 128)
+    #: iterations whose updates train the critics only (the actors start from an informed
+    #: critic instead of committing, and saturating their tanh, on an untrained one)
+    actor_warmup: int = 0
     sigma_start: float = 0.9
     sigma_end: float = 0.1
     nu: float = 1.0
@@ -225,9 +228,10 @@ def validate(c: TrainConfig) -> None:
         "threads",
         "checkpoint_every",
         "min_terminal",
+        "actor_warmup",
     ):
         value = getattr(c, name)
-        minimum = 0 if name == "iterations" else 1
+        minimum = 0 if name in ("iterations", "actor_warmup") else 1
         _check(
             isinstance(value, int) and not isinstance(value, bool) and value >= minimum,
             f"{name} must be an integer >= {minimum}, got {value!r}",

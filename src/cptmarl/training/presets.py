@@ -90,7 +90,9 @@ def _profile_summary(profile: Any) -> str:
         return "neutral"
     if isinstance(profile, str):
         return profile
-    keys = ("alpha", "beta", "lam", "gamma", "delta")
+    if "policy" in profile:
+        return f"fixed policy {profile['policy']}"
+    keys = ("alpha", "beta", "lam", "gamma", "delta", "ref")
     text = " ".join(f"{k}={profile[k]:g}" for k in keys if k in profile)
     if "w_plus_const" in profile:
         text += f" w+'={profile['w_plus_const']:g} w-'={profile['w_minus_const']:g}"

@@ -308,7 +308,8 @@ class Trainer:
         n = 0
         if self.buffer.size >= cfg.batch_size:
             for _ in range(cfg.updates_per_iteration):
-                out = learner.update(self.buffer.sample(cfg.batch_size, self.replay_gens))
+                batch = self.buffer.sample(cfg.batch_size, self.replay_gens)
+                out = learner.update(batch, train_actor=it >= cfg.actor_warmup)
                 for k in acc:
                     acc[k] += out[k]
                 clipped += out["clipped"]

@@ -1,0 +1,63 @@
+env: auction
+env_kwargs:
+  n_bidders: 6
+  v_max: 100
+  mode: competitive
+variant: cpt
+agents:
+- alpha: 0.88
+  beta: 0.88
+  lam: 1.0
+  gamma: 0.61
+  delta: 0.69
+  weighting: tk
+- alpha: 0.88
+  beta: 0.88
+  lam: 2.25
+  gamma: 0.61
+  delta: 0.69
+  weighting: tk
+- alpha: 0.88
+  beta: 0.88
+  lam: 2.25
+  gamma: 0.61
+  delta: 0.69
+  weighting: tk
+- neutral
+- neutral
+- neutral
+visibility: all
+iterations: 3
+num_envs: 4
+steps_per_iteration: 1
+updates_per_iteration: 2
+batch_size: 8
+buffer_size: 64
+lr_actor: 0.0001
+lr_critic: 0.001
+gamma: 0.99
+tau: 0.01
+hidden:
+- 16
+sigma_start: 0.9
+sigma_end: 0.1
+nu: 1.0
+min_terminal: 2
+exp_clip: 10.0
+grad_clip: null
+adaptive:
+  kappa: 0.001
+  rho: 0.001
+  freeze_iterations: 20
+  update_every: 10
+  lr: 1.0
+n_quantiles: 64
+huber_kappa: 1.0
+critic_input: own
+seeds:
+- 0
+- 1
+device: cpu
+threads: 1
+checkpoint_every: 1
+tensorboard: false
