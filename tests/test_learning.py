@@ -6,6 +6,8 @@ the tests use the first seeds of those sets, so they test the same runs that wer
 
 from __future__ import annotations
 
+import numpy as np
+import pytest
 import torch
 
 from cptmarl.envs import make_env
@@ -102,3 +104,68 @@ def test_trained_spread_team_beats_a_random_policy(tmp_path):
     for seed, result in summary["seeds"].items():
         trained = sum(result["return"].values()) / len(result["return"])
         assert trained >= random_return + 8.0, (seed, trained, random_return)
+
+
+#: Margins of the slow theory tests, in bid units (v_max = 100), from the 5-seed preset runs of
+#: the theory reproduction (docs/theory-checks/): see each test's docstring.
+T2_BR_MARGIN = 3.0
+T3_EQ_MARGIN = 3.0
+
+
+def _theory_distance(run_dir, preset: str):
+    """Per learning agent and seed: mean |bid - theory| and mean |bid - Bayes-Nash| over the
+    check's value range (the theory curve of the preset's check, see theory_checks)."""
+    from cptmarl.reproduction import stats
+    from cptmarl.reproduction import theory_checks as tc
+
+    run = stats.load_run(run_dir, name=preset)
+    out = {}
+    for agent in tc.learners(run):
+        values, bids = tc._bids(run, agent)
+        if preset.startswith("theory-sym"):
+            curve = tc.equilibrium_curve(run, agent, values)
+        else:
+            curve = tc.best_response_curve(run, agent, values)
+        out[agent] = (
+            np.abs(bids - curve).mean(1),
+            np.abs(bids - tc.bne_curve(run, values)).mean(1),
+        )
+    return out
+
+
+def _train_theory(tmp_path, preset: str, seeds: list[int], **changes):
+    mapping = {"base": preset, "seeds": seeds, "checkpoint_every": 100, **changes}
+    run = train(load_config(mapping), tmp_path / preset, progress=False)
+    evaluate(run, episodes=1)
+    return run
+
+
+@pytest.mark.slow
+def test_cpt_bidder_learns_its_best_response_not_bayes_nash(tmp_path):
+    """T2 with the preset's budget on two of its five seeds (about 5 minutes: marked slow).
+
+    One TK92 bidder (distributional variant) against one Bayes-Nash bidder: the CPT best response
+    lies 1.4-6.1 below v/2 on v in [10, 60]. Measured over seeds 0-4 with this config: mean
+    |bid - BR| MEASURED_T2_BR, mean |bid - v/2| MEASURED_T2_BNE. Margin: every seed within
+    T2_BR_MARGIN of the best response, and closer to it than to Bayes-Nash.
+    """
+    seeds = [0, 1]
+    run = _train_theory(tmp_path, "theory-br-cpt", seeds)
+    to_br, to_bne = _theory_distance(run, "theory-br-cpt")["bidder_0"]
+    assert (to_br <= T2_BR_MARGIN).all(), to_br
+    assert (to_bne > to_br).all(), (to_bne, to_br)
+
+
+@pytest.mark.slow
+def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
+    """T3 with the preset's budget on two of its seeds: two TK92 bidders in self-play.
+
+    The symmetric CPT equilibrium lies 1.3-6.7 below v/2 on v in [10, 90]. Measured over seeds
+    0-4 with this config: mean |bid - b(v)| MEASURED_T3_EQ, mean |bid - v/2| MEASURED_T3_BNE.
+    Margin: both bidders of every seed within T3_EQ_MARGIN of b(v), and closer to it than to v/2.
+    """
+    seeds = [0, 1]
+    run = _train_theory(tmp_path, "theory-sym-cpt", seeds)
+    for agent, (to_eq, to_bne) in _theory_distance(run, "theory-sym-cpt").items():
+        assert (to_eq <= T3_EQ_MARGIN).all(), (agent, to_eq)
+        assert (to_bne > to_eq).all(), (agent, to_bne, to_eq)

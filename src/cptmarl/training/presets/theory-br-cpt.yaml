@@ -15,11 +15,12 @@ n_quantiles: 64
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8
-updates_per_iteration: 50
+updates_per_iteration: 100
 batch_size: 256
 buffer_size: 50000
-lr_actor: 1.0e-3
-lr_critic: 1.0e-3
+lr_actor: 3.0e-4
+lr_critic: 3.0e-4
+hidden: [256, 256]
 sigma_start: 0.3
 sigma_end: 0.05
 seeds: [0, 1, 2, 3, 4]

@@ -11,14 +11,16 @@ variant: distributional
 agents: {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}
 critic_input: own
 n_quantiles: 64
-iterations: 60
+iterations: 100
 num_envs: 64
 steps_per_iteration: 4
-updates_per_iteration: 25
+updates_per_iteration: 50
 batch_size: 256
 buffer_size: 20000
-lr_actor: 1.0e-3
+lr_actor: 1.0e-4
+actor_warmup: 20
+hidden: [64, 64]
 lr_critic: 1.0e-3
-sigma_start: 0.5
-sigma_end: 0.1
+sigma_start: 1.0
+sigma_end: 0.5
 seeds: [0, 1, 2, 3, 4]
