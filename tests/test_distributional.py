@@ -151,6 +151,7 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
         ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),
         ({"agents": [TK92, {"policy": {"checkpoint": "/nope", "agent": "x"}}]}, "does not exist"),
         ({"agents": [TK92, {"policy": {"checkpoint": "/tmp"}}]}, "checkpoint: RUN_DIR, agent"),
+        ({"agents": [{"policy": "bne"}, {"policy": "bne"}]}, "every agent follows a fixed policy"),
         (
             {"env": "spread", "env_kwargs": {"n_agents": 2}, "agents": [TK92, {"policy": "bne"}]},
             "has no named fixed policies",
@@ -238,3 +239,10 @@ def test_checkpoint_policy_of_a_fixed_agent_is_refused(tmp_path):
         Trainer(auction(agents=[TK92, {"policy": spec}]))
     with pytest.raises(UserError, match="has no agent 'bidder_7'"):
         Trainer(auction(agents=[TK92, {"policy": {**spec, "agent": "bidder_7"}}]))
+
+
+def test_cli_variant_choices_match_the_config():
+    from cptmarl.commands.train import VARIANTS as CLI_VARIANTS
+    from cptmarl.training.config import VARIANTS as CONFIG_VARIANTS
+
+    assert CLI_VARIANTS == CONFIG_VARIANTS

@@ -134,7 +134,9 @@ class CPTMADDPG:
         owners = self._network_agents()
         # Which agents' rows the stacked networks hold (None: all of them, in order).
         self.net_index = (
-            None if owners == list(range(N)) else torch.tensor(owners, device=self.device)
+            None
+            if owners == list(range(N))
+            else torch.tensor(owners, dtype=torch.long, device=self.device)
         )
         self.G = S * len(owners)  # stacked networks
         # [S, N] float: 1 for agents that learn (losses of fixed agents are masked out).

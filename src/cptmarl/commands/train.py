@@ -6,6 +6,9 @@ import argparse
 
 from cptmarl.commands.arguments import directory_path
 
+# the learner's variants, without importing torch for `cptmarl --help`
+VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
+
 # Flags that map one-to-one onto config keys (None = not given, the config decides).
 _FLAG_KEYS = {
     "env": "env",
@@ -37,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "env as pettingzoo:package.module:env_fn (imported with the current directory on "
         "sys.path; see docs/envs.md)",
     )
-    p.add_argument("--variant", choices=("maddpg", "cpt", "observability", "dynamic"), default=None)
+    p.add_argument("--variant", choices=VARIANTS, default=None)
     p.add_argument("--config", default=None, help="YAML config file or preset name")
     p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds, trained stacked")
     p.add_argument("--iterations", type=int, default=None)

@@ -84,6 +84,10 @@ def build(config: TrainConfig) -> Setup:
         profiles = build_profiles(risks, len(config.seeds), visibility, device)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    if all(r.is_fixed for r in risks):
+        raise UserError(
+            "every agent follows a fixed policy, so nothing would learn; make one a learner"
+        )
     fixed = resolve_fixed_policies(risks, env, max(env.obs_dims), max(env.action_dims), device)
     spec = LearnerSpec(
         n_seeds=len(config.seeds),
