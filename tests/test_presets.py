@@ -22,6 +22,15 @@ EXPECTED = {
     "spread-dynamic-extreme",
     "auction-cpt",
     "auction-neutral",
+    # ours: the distributional arm of F7/F8 and the theory checks T1'-T5
+    "auction-cpt-distributional",
+    "theory-br-cpt",
+    "theory-br-neutral",
+    "theory-br6-cpt",
+    "theory-sym-cpt",
+    "theory-sym-neutral",
+    "theory-fourfold",
+    "theory-br-cpt-ref10",
 }
 
 
@@ -94,3 +103,16 @@ def test_cli_prints_one_preset_as_yaml_and_rejects_unknown(capsys):
     assert data == presets.get_preset("tag-moderate")
     assert main(["presets", "no-such-preset"]) == 2
     assert "unknown preset" in capsys.readouterr().err
+
+
+def test_theory_presets_are_named_and_built_as_issue_12_asks():
+    br = load_config("theory-br-cpt")
+    assert br.variant == "distributional" and br.env_kwargs["n_bidders"] == 2
+    assert br.agents[1] == {"policy": "bne"} and br.agents[0]["gamma"] == 0.61
+    assert load_config("theory-br-neutral").agents[0] == "neutral"
+    six = load_config("theory-br6-cpt")
+    assert six.env_kwargs["n_bidders"] == 6 and six.agents[1:] == [{"policy": "bne"}] * 5
+    assert all(a != "neutral" for a in load_config("theory-sym-cpt").agents)
+    assert load_config("theory-sym-neutral").agents == ["neutral", "neutral"]
+    assert load_config("theory-br-cpt-ref10").agents[0]["ref"] == 10.0
+    assert load_config("theory-fourfold").env == "lottery"
