@@ -289,12 +289,16 @@ def test_other_settings_in_same_out_dir_are_refused(tmp_path):
 
 def test_only_selects_figures_and_their_runs(tmp_path):
     result, train, _ = _run(tmp_path, profile="quick", seeds=2, only="fig5,6")
-    assert sorted(n for n, _ in train.calls) == ["auction-cpt", "auction-neutral"]
+    assert sorted(n for n, _ in train.calls) == [
+        "auction-cpt",
+        "auction-cpt-distributional",
+        "auction-neutral",
+    ]
     assert sorted(p.name for p in (tmp_path / "figures").glob("*.png")) == [
         "fig5_auction_bids.png",
         "fig6_auction_rewards.png",
     ]
-    assert {r.id for r in result.findings} == {"F7", "F8", "T1"}
+    assert {r.id for r in result.findings} == {"F7", "F8", "T1", "F7-dist", "F8-dist"}
 
 
 def test_parse_only_and_profiles():
@@ -343,7 +347,7 @@ def test_smoke_real_pipeline_tiny_budget(tmp_path):
 def test_parallel_jobs_real_pipeline_tiny(tmp_path):
     """Two runs at once in spawned processes give the same files as one at a time."""
     result = rp.reproduce(tmp_path, profile="tiny", only="fig5,fig6", jobs=2, log=lambda m: None)
-    assert sorted(result.runs) == ["auction-cpt", "auction-neutral"]
+    assert sorted(result.runs) == ["auction-cpt", "auction-cpt-distributional", "auction-neutral"]
     assert {r.status for r in result.records} == {"trained"}
     for r in result.records:
         timing = json.loads((r.run_dir / "reproduce_timing.json").read_text())

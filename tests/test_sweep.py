@@ -311,9 +311,10 @@ def test_reproduce_backend_ray_tiny(local_ray, tmp_path):
 
     executor = functools.partial(run_calls, storage=tmp_path / "ray", log=lambda s: None)
     result = reproduce(tmp_path / "r", profile="tiny", only="fig5", executor=executor, log=str)
-    assert {r.preset for r in result.records} == {"auction-cpt", "auction-neutral"}
+    fig5 = ("auction-cpt", "auction-neutral", "auction-cpt-distributional")
+    assert {r.preset for r in result.records} == set(fig5)
     assert all(r.status == "trained" for r in result.records)
-    for preset in ("auction-cpt", "auction-neutral"):
+    for preset in fig5:
         assert (tmp_path / "r" / "runs" / preset / "finished.json").exists()
         assert (tmp_path / "r" / "runs" / preset / "eval" / "bids.csv").exists()
     again = reproduce(tmp_path / "r", profile="tiny", only="fig5", executor=executor, log=str)
