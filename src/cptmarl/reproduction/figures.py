@@ -284,9 +284,11 @@ THEORY_PANELS = (
 def _theory_curve(run: RunData, agent: str, values: np.ndarray) -> tuple[np.ndarray, str]:
     from cptmarl.reproduction import theory_checks as tc
 
+    cpt = tc.agent_params(run, agent) is not None
     if run.name.startswith("theory-sym"):
-        return tc.equilibrium_curve(run, agent, values), "symmetric CPT equilibrium b(v)"
-    label = "best response" if tc.agent_params(run, agent) is not None else "Bayes-Nash = BR"
+        label = "symmetric CPT equilibrium b(v)" if cpt else "Bayes-Nash equilibrium"
+        return tc.equilibrium_curve(run, agent, values), label
+    label = "best response" if cpt else "Bayes-Nash = best response"
     return tc.best_response_curve(run, agent, values), label
 
 
