@@ -90,7 +90,7 @@ PROFILES: dict[str, dict[str, Any]] = {
             "dynamic": {"iterations": 80, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
             "auction": {"iterations": 80},
             # theory presets carry budgets of their own; "all" does not apply to them
-            "theory": {"iterations": 40, "updates_per_iteration": 25},
+            "theory": {"iterations": 40, "updates_per_iteration": 25, "hidden": [128, 128]},
         },
     },
     "tiny": {
