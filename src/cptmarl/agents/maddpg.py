@@ -33,7 +33,6 @@ from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
 
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
-CRITIC_INPUTS = ("own", "central")
 
 #: A fixed policy: padded observations ``[..., D]`` -> padded actions ``[..., A]`` in [-1, 1].
 FixedPolicy = Callable[[torch.Tensor], torch.Tensor]
