@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	OMP_NUM_THREADS=1 $(BIN)/cptmarl reproduce --profile quick --out runs/quick
+	OMP_NUM_THREADS=1 $(BIN)/cptmarl reproduce --profile quick --jobs 2 --out runs/quick
 
 test: $(STAMP)
 	$(BIN)/ruff check .
