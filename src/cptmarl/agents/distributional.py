@@ -20,6 +20,8 @@ Shapes: ``S`` seeds, ``N`` agents, ``B`` batch rows, ``M`` atoms.
 
 from __future__ import annotations
 
+import functools
+
 import torch
 
 from cptmarl.agents.maddpg import CPTMADDPG, frozen
@@ -134,6 +136,11 @@ class DistributionalCPTMADDPG(CPTMADDPG):
     def _network_agents(self) -> list[int]:
         return [i for i in range(self.N) if i not in self.fixed]
 
+    @functools.cached_property
+    def _taus(self) -> torch.Tensor:
+        """The critics' quantile levels ``[M]`` (built once, not in every update)."""
+        return quantile_levels(self.spec.n_quantiles, self.device)
+
     def _critic_shape(self) -> tuple[int, int]:
         spec = self.spec
         if spec.critic_input == "own":
@@ -183,7 +190,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         """
         spec = self.spec
         obs, actions = batch.obs.transpose(1, 2), batch.actions.transpose(1, 2)
-        taus = quantile_levels(spec.n_quantiles, self.device)
+        taus = self._taus
         with torch.no_grad():
             next_obs = batch.next_obs.transpose(1, 2)
             a_next = self._policy(self.target_actor, next_obs)
