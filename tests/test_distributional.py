@@ -7,7 +7,13 @@ import json
 import pytest
 import torch
 
-from cptmarl.agents.distributional import atoms_value, quantile_huber_loss, quantile_levels
+from cptmarl.agents.distributional import (
+    atoms_value,
+    mixture_crps,
+    mixture_value,
+    quantile_huber_loss,
+    quantile_levels,
+)
 from cptmarl.cli import main
 from cptmarl.cpt import CPTParams, cpt_value
 from cptmarl.errors import UserError
@@ -70,6 +76,67 @@ def test_cpt_of_atoms_is_the_cpt_value_of_the_discrete_lottery():
     )
 
 
+def cramer_integral(locs, probs, y, q):
+    """The Cramér distance, the integral of (F_P - F_Q)^2, from its definition: both CDFs are
+    constant between consecutive support points, so the integral is a finite sum."""
+    x = torch.cat([locs, y]).sort().values
+    f_p = (probs.unsqueeze(-1) * (locs.unsqueeze(-1) <= x)).sum(0)
+    f_q = (q.unsqueeze(-1) * (y.unsqueeze(-1) <= x)).sum(0)
+    return ((x[1:] - x[:-1]) * (f_p - f_q)[:-1] ** 2).sum()
+
+
+def test_mixture_crps_is_the_cramer_distance_plus_a_target_only_term():
+    """E_Q CRPS(P, y) = int (F_P - F_Q)^2 + E_Q |Y - Y'| / 2, for random discrete P and Q."""
+    g = torch.Generator().manual_seed(5)
+    for k, k_target in [(2, 1), (5, 3), (8, 8)]:
+        locs = torch.randn(k, generator=g, dtype=torch.float64) * 6
+        probs = torch.rand(k, generator=g, dtype=torch.float64).softmax(0)
+        y = torch.randn(k_target, generator=g, dtype=torch.float64) * 6
+        q = torch.rand(k_target, generator=g, dtype=torch.float64).softmax(0)
+        half_spread = (
+            0.5 * (q.unsqueeze(0) * q.unsqueeze(1) * (y.unsqueeze(0) - y.unsqueeze(1)).abs()).sum()
+        )
+        want = cramer_integral(locs, probs, y, q) + half_spread
+        got = mixture_crps(locs, probs, y, q)
+        assert float(got) == pytest.approx(float(want), abs=1e-12)
+
+
+def test_mixture_crps_recovers_a_two_point_distribution():
+    """Fit to samples of {0 w.p. 0.7, 25 w.p. 0.3}: the locations and probabilities come back,
+    the 30% mass included (a quantile critic's atom next to the jump gets almost no signal)."""
+    g = torch.Generator().manual_seed(0)
+    locs = torch.tensor([[3.0, 8.0, 12.0, 20.0]], requires_grad=True)
+    logits = torch.zeros(1, 4, requires_grad=True)
+    opt = torch.optim.Adam([locs, logits], lr=0.05)
+    decay = torch.optim.lr_scheduler.LinearLR(opt, 1.0, 0.01, 3000)  # average out the noise
+    for _ in range(3000):
+        y = 25.0 * (torch.rand(256, 1, generator=g) < 0.3).float()
+        opt.zero_grad()
+        mixture_crps(locs, logits.softmax(-1), y, torch.ones(256, 1)).mean().backward()
+        opt.step()
+        decay.step()
+    p = logits.detach().softmax(-1)[0]
+    z = locs.detach()[0]
+    assert float(p[z > 12.5].sum()) == pytest.approx(0.3, abs=0.02)
+    assert float((p * z).sum()) == pytest.approx(7.5, abs=0.3)
+    assert float((p * (z - 25.0 * (z > 12.5)).abs()).sum()) < 0.5  # mass sits on 0 and 25
+
+
+def test_cpt_of_a_mixture_is_the_cpt_value_of_the_discrete_lottery():
+    outcomes, probs = torch.tensor([40.0, -10.0, 5.0]), torch.tensor([0.2, 0.3, 0.5])
+    params = CPTParams(*(torch.tensor(TK92[k]).view(1, 1, 1) for k in TK92))
+    got = mixture_value(
+        outcomes.view(1, 1, 1, 3), probs.view(1, 1, 1, 3), params, torch.tensor([[True]])
+    )
+    assert float(got) == pytest.approx(
+        cpt_value([40.0, -10.0, 5.0], [0.2, 0.3, 0.5], CPTParams(**TK92)), rel=1e-6
+    )
+    mean = mixture_value(
+        outcomes.view(1, 1, 1, 3), probs.view(1, 1, 1, 3), params, torch.tensor([[False]])
+    )
+    assert float(mean) == pytest.approx(float((outcomes * probs).sum()), rel=1e-6)
+
+
 def auction(**kw):
     base = dict(
         env="auction",
@@ -94,6 +161,8 @@ def auction(**kw):
     [
         {"critic_input": "own"},
         {"critic_input": "central"},
+        {"distribution": "mixture"},
+        {"distribution": "mixture", "critic_input": "central"},
         {"variant": "cpt"},
         {"variant": "maddpg", "agents": ["neutral", {"policy": "bne"}]},
     ],
@@ -146,6 +215,8 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
     [
         ({"n_quantiles": 1}, "n_quantiles must be an integer >= 2"),
         ({"critic_input": "global"}, "critic_input must be one of own, central"),
+        ({"n_atoms": 1}, "n_atoms must be an integer >= 2"),
+        ({"distribution": "normal"}, "distribution must be one of quantile, mixture"),
         ({"agents": [TK92, {"policy": "tit-for-tat"}]}, "policy 'tit-for-tat' is unknown"),
         ({"agents": [TK92, {"policy": {"linear": -1}}]}, "linear needs a slope >= 0"),
         ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),

@@ -26,7 +26,7 @@ import torch
 
 from cptmarl.agents.maddpg import CPTMADDPG, frozen
 from cptmarl.agents.replay import Batch
-from cptmarl.cpt import CPTParams, cpt_estimate
+from cptmarl.cpt import CPTParams, cpt_estimate, cpt_value_batched
 from cptmarl.cpt.params import NUMERIC_FIELDS
 
 
@@ -107,6 +107,42 @@ class _QuantileHuber(torch.autograd.Function):
         return -grad_loss.unsqueeze(-1) * factor / ctx.kappa, None, None, None
 
 
+def mixture_crps(
+    locs: torch.Tensor, probs: torch.Tensor, target_locs: torch.Tensor, target_probs: torch.Tensor
+) -> torch.Tensor:
+    """Expected CRPS of a predicted discrete distribution against a target one.
+
+    Args:
+        locs, probs: ``[..., K]`` the predicted atoms and their probabilities (rows sum to 1).
+        target_locs, target_probs: ``[..., K']`` the target distribution (no gradient flows
+            into it).
+
+    Returns: ``[...]``, ``E_{y~Q} CRPS(P, y) = sum_jk p_k q_j |z_k - y_j| - 1/2 sum_kl p_k p_l
+    |z_k - z_l|``. The CRPS is a strictly proper scoring rule, so the expected loss is smallest
+    when ``P`` is the target distribution; it equals the Cramér distance between ``P`` and
+    ``Q`` up to a term that does not depend on ``P``. Unlike quantile regression, whose atom at
+    a level next to a jump of the target CDF gets almost no signal, its gradient in a
+    probability is proportional to the gap it misplaces.
+    """
+    y, q = target_locs.detach(), target_probs.detach()
+    cross = probs.unsqueeze(-1) * q.unsqueeze(-2) * (locs.unsqueeze(-1) - y.unsqueeze(-2)).abs()
+    spread = (
+        probs.unsqueeze(-1) * probs.unsqueeze(-2) * (locs.unsqueeze(-1) - locs.unsqueeze(-2)).abs()
+    )
+    return cross.sum((-2, -1)) - 0.5 * spread.sum((-2, -1))
+
+
+def mixture_value(
+    locs: torch.Tensor, probs: torch.Tensor, params: CPTParams, is_cpt: torch.Tensor
+) -> torch.Tensor:
+    """Like :func:`atoms_value` for atoms ``[S, N, B, K]`` with probabilities ``[S, N, B, K]``:
+    the exact CPT value of the discrete distribution for CPT agents, its mean for the others."""
+    cpt = cpt_value_batched(locs.permute(2, 0, 1, 3), probs.permute(2, 0, 1, 3), params).permute(
+        1, 2, 0
+    )
+    return torch.where(is_cpt.unsqueeze(-1), cpt, (probs * locs).sum(-1))
+
+
 def atoms_value(atoms: torch.Tensor, params: CPTParams, is_cpt: torch.Tensor) -> torch.Tensor:
     """Each agent's objective of its predicted return distribution.
 
@@ -147,7 +183,20 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             width = self.D + self.A  # padded own observation and action
         else:
             width = sum(spec.obs_dims) + sum(spec.action_dims)
-        return width, spec.n_quantiles
+        return width, self._out_width
+
+    @property
+    def _out_width(self) -> int:
+        spec = self.spec
+        return spec.n_quantiles if spec.distribution == "quantile" else 2 * spec.n_atoms
+
+    def _dist(self, critic, obs, own, others):
+        """``(atoms, probs)`` ``[S, L, B, K]`` each; probs is None for quantile critics."""
+        out = self._atoms(critic, obs, own, others)
+        if self.spec.distribution == "quantile":
+            return out, None
+        locs, logits = out.chunk(2, dim=-1)
+        return locs, logits.softmax(-1)
 
     def _learners(self, x: torch.Tensor) -> torch.Tensor:
         """Rows of the learning agents along dim 1 (``[S, N, ...]`` -> ``[S, L, ...]``)."""
@@ -169,7 +218,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         S, N, B, _ = obs.shape
         if self.spec.critic_input == "own":
             inp = torch.cat([self._learners(obs), self._learners(own)], dim=-1)
-            return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self.spec.n_quantiles)
+            return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
         x = self._joint(obs.transpose(1, 2), self.obs_index)  # [S, B, Dx]
         own_slot = self._learners(self.own_slot.expand(1, N, 1, N, 1))  # [1, L, 1, N, 1]
         mixed = torch.where(
@@ -177,7 +226,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         )  # [S, L, B, N, A]
         a_joint = self._joint(mixed, self.act_index)
         inp = torch.cat([x.unsqueeze(1).expand(-1, a_joint.shape[1], -1, -1), a_joint], dim=-1)
-        return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self.spec.n_quantiles)
+        return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
 
     def update(self, batch: Batch, train_actor: bool = True) -> dict[str, torch.Tensor]:
         """One quantile-critic step, one actor step (unless ``train_actor`` is False) and a
@@ -194,18 +243,25 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         with torch.no_grad():
             next_obs = batch.next_obs.transpose(1, 2)
             a_next = self._policy(self.target_actor, next_obs)
-            z_next = self._atoms(self.target_critic, next_obs, a_next, a_next)
+            z_next, p_next = self._dist(self.target_critic, next_obs, a_next, a_next)
             rewards = self._learners(batch.rewards.transpose(1, 2)).unsqueeze(-1)  # [S, L, B, 1]
             not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
             target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
-        z = self._atoms(self.critic, obs, actions, actions)
-        critic_loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)  # [S, L]
+        z, p = self._dist(self.critic, obs, actions, actions)
+        if p is None:
+            critic_loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)
+        else:
+            critic_loss = mixture_crps(z, p, target, p_next).mean(-1)  # [S, L]
         self._optimise(self.critic_opt, self.critic, critic_loss)
 
         mu = self._policy(self.actor, obs)
         with frozen(self.critic):
-            z_pi = self._atoms(self.critic, obs, mu, actions)
-        value = atoms_value(z_pi, self._learner_params(), self._learners(self.profiles.is_cpt))
+            z_pi, p_pi = self._dist(self.critic, obs, mu, actions)
+        is_cpt = self._learners(self.profiles.is_cpt)
+        if p_pi is None:
+            value = atoms_value(z_pi, self._learner_params(), is_cpt)
+        else:
+            value = mixture_value(z_pi, p_pi, self._learner_params(), is_cpt)
         actor_loss = -value.mean(-1)  # [S, L]
         if train_actor:  # False during the critic's warm-up: the loss is logged, not used
             self._optimise(self.actor_opt, self.actor, actor_loss)

@@ -63,6 +63,10 @@ class LearnerSpec:
     n_quantiles: int = 64
     huber_kappa: float = 1.0
     critic_input: str = "own"
+    #: how a distributional critic represents a return distribution: "quantile" (M equally
+    #: likely atoms) or "mixture" (n_atoms atoms with learned locations and probabilities)
+    distribution: str = "quantile"
+    n_atoms: int = 8
 
     @property
     def n_agents(self) -> int:

@@ -21,6 +21,7 @@ from cptmarl.training import yamlio
 ENVS = ("auction", "tag", "spread", "lottery")
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
 CRITIC_INPUTS = ("own", "central")
+DISTRIBUTIONS = ("quantile", "mixture")
 #: Keys a preset may carry that describe it rather than configure training.
 PRESET_META_KEYS = ("name", "description", "paper_ref", "provenance", "base", "experiment")
 
@@ -73,6 +74,10 @@ class TrainConfig:
     n_quantiles: int = 64
     huber_kappa: float = 1.0
     critic_input: str = "own"
+    #: "quantile": M = n_quantiles equally likely atoms, quantile-Huber loss (QR-DQN);
+    #: "mixture": n_atoms atoms with learned locations and probabilities, CRPS loss.
+    distribution: str = "quantile"
+    n_atoms: int = 8
     seeds: tuple[int, ...] = (0,)
     device: str = "cpu"
     threads: int = 1
@@ -241,6 +246,14 @@ def validate(c: TrainConfig) -> None:
         and not isinstance(c.n_quantiles, bool)
         and c.n_quantiles >= 2,
         f"n_quantiles must be an integer >= 2, got {c.n_quantiles!r}",
+    )
+    _check(
+        isinstance(c.n_atoms, int) and not isinstance(c.n_atoms, bool) and c.n_atoms >= 2,
+        f"n_atoms must be an integer >= 2, got {c.n_atoms!r}",
+    )
+    _check(
+        c.distribution in DISTRIBUTIONS,
+        f"distribution must be one of {', '.join(DISTRIBUTIONS)}, got {c.distribution!r}",
     )
     _check(
         _is_real(c.huber_kappa) and c.huber_kappa > 0,

@@ -109,6 +109,8 @@ def build(config: TrainConfig) -> Setup:
         n_quantiles=config.n_quantiles,
         huber_kappa=config.huber_kappa,
         critic_input=config.critic_input,
+        distribution=config.distribution,
+        n_atoms=config.n_atoms,
     )
     init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
     learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG
