@@ -5,13 +5,14 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig8 (ours)
   source: cptmarl theory check T5; the theoretical curve is computed by cptmarl.theory
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant, critic on own value and bid; 2 bidders so every value wins often enough to identify its bid'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), critic on own value and bid; 2 bidders so every value wins often enough to identify its bid'}
 env: auction
 env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
 variant: distributional
 agents: [{alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk, ref: 10.0}, {policy: bne}]
 critic_input: own
-n_quantiles: 64
+distribution: mixture
+n_atoms: 8
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8

@@ -11,7 +11,8 @@ env_kwargs: {n_bidders: 6, v_max: 100, mode: competitive}
 variant: distributional
 agents: [{alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}, {policy: bne}, {policy: bne}, {policy: bne}, {policy: bne}, {policy: bne}]
 critic_input: own
-n_quantiles: 64
+distribution: mixture
+n_atoms: 8
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8

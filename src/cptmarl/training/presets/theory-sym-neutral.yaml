@@ -11,7 +11,8 @@ env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
 variant: distributional
 agents: [neutral, neutral]
 critic_input: own
-n_quantiles: 64
+distribution: mixture
+n_atoms: 8
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8
