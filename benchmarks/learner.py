@@ -54,10 +54,12 @@ def time_it(fn, repeats: int, warmup: int = 5) -> float:
     return (time.perf_counter() - t0) / repeats
 
 
-def stacked_update_s(S: int, B: int, variant: str, repeats: int) -> float:
+def stacked_update_s(S: int, B: int, variant: str, repeats: int, **spec_kw) -> float:
     # CPT variants with TK92 agents (their CPT pieces run); maddpg with neutral ones
     risks = [AgentRisk(None if variant == "maddpg" else CPTParams.tk92())] * N
-    spec = LearnerSpec(n_seeds=S, obs_dims=(D,) * N, action_dims=(A,) * N, variant=variant)
+    spec = LearnerSpec(
+        n_seeds=S, obs_dims=(D,) * N, action_dims=(A,) * N, variant=variant, **spec_kw
+    )
     cls = DistributionalCPTMADDPG if variant == "distributional" else CPTMADDPG
     learner = cls(
         spec,
@@ -126,8 +128,9 @@ def main() -> None:
         "",
         "| batch | loop, 1 seed (ms) | stacked, 1 seed (ms) | speed-up | stacked 5 seeds, "
         "per seed-update (ms) | ratio to 1 seed | stacked 1 seed, CPT variant (ms) | "
-        "distributional, 64 atoms (ms) | distributional / CPT |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "distributional, 64 atoms (ms) | distributional / CPT | distributional, mixture of 8 "
+        "(ms) | mixture / CPT |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     verdicts = []
     for B in (128, 1024):
@@ -136,10 +139,11 @@ def main() -> None:
         five = stacked_update_s(5, B, "maddpg", args.repeats) / 5
         cpt = stacked_update_s(1, B, "cpt", args.repeats)
         dist = stacked_update_s(1, B, "distributional", args.repeats)
+        mix = stacked_update_s(1, B, "distributional", args.repeats, distribution="mixture")
         lines.append(
             f"| {B} | {loop * 1e3:.2f} | {one * 1e3:.2f} | {loop / one:.2f}x | "
             f"{five * 1e3:.2f} | {five / one:.2f} | {cpt * 1e3:.2f} | {dist * 1e3:.2f} | "
-            f"{dist / cpt:.2f}x |"
+            f"{dist / cpt:.2f}x | {mix * 1e3:.2f} | {mix / cpt:.2f}x |"
         )
         print(lines[-1], flush=True)
         verdicts.append(
@@ -148,7 +152,9 @@ def main() -> None:
             f"{five / one:.2f} of one seed per seed-update (target <= 0.8: "
             f"{'met' if five / one <= 0.8 else 'missed'}); one distributional update (TK92, "
             f"64 atoms, critic on own observation and action) costs {dist / cpt:.2f}x a cpt "
-            f"update (target <= 1.5x: {'met' if dist / cpt <= 1.5 else 'missed'})"
+            f"update (target <= 1.5x: {'met' if dist / cpt <= 1.5 else 'missed'}), one with a "
+            f"mixture critic of 8 atoms {mix / cpt:.2f}x "
+            f"({'met' if mix / cpt <= 1.5 else 'missed'})"
         )
     lines += ["", "Targets:", "", *[f"- {v}" for v in verdicts]]
     if not args.skip_run:
