@@ -44,6 +44,8 @@ def test_preset_name_as_source():
         ({"base": "no-such-preset"}, "no-such-preset"),
         ({"hidden": "wide"}, "hidden must be a list of integers"),
         ({"buffer_size": 64, "batch_size": 128}, "buffer_size (64) must be at least"),
+        ({"preact_limit": 0}, "preact_limit must be null (off) or a number > 0, got 0"),
+        ({"preact_limit": "high"}, "preact_limit must be null (off) or a number > 0"),
     ],
 )
 def test_bad_configs_are_one_line_errors(mapping, message):

@@ -10,6 +10,7 @@ import torch
 from cptmarl.agents.distributional import (
     atoms_value,
     mixture_crps,
+    mixture_unit_mass_surrogate,
     mixture_value,
     quantile_huber_loss,
     quantile_levels,
@@ -122,6 +123,51 @@ def test_mixture_crps_recovers_a_two_point_distribution():
     assert float((p * (z - 25.0 * (z > 12.5)).abs()).sum()) < 0.5  # mass sits on 0 and 25
 
 
+def test_unit_mass_steps_are_crps_descent_directions_with_the_mass_divided_out():
+    g = torch.Generator().manual_seed(2)
+    locs = (torch.randn(3, 6, generator=g, dtype=torch.float64) * 5).requires_grad_()
+    logits = torch.randn(3, 6, generator=g, dtype=torch.float64).requires_grad_()
+    y = torch.randn(3, 4, generator=g, dtype=torch.float64) * 5
+    q = torch.rand(3, 4, generator=g, dtype=torch.float64).softmax(-1)
+    crps = mixture_crps(locs, logits.softmax(-1), y, q).sum()
+    true_locs, true_logits = torch.autograd.grad(crps, (locs, logits))
+    ours_locs, ours_logits = torch.autograd.grad(
+        mixture_unit_mass_surrogate(locs, logits, y, q).sum(), (locs, logits)
+    )
+    p = logits.detach().softmax(-1)
+    torch.testing.assert_close(ours_locs, true_locs / p)
+    assert (ours_logits.sum(-1).abs() < 1e-9).all()  # centred: no common drift
+    assert ((ours_logits * true_logits).sum(-1) > 0).all()  # a descent direction
+
+
+@pytest.mark.parametrize("rule", ["crps", "unit_mass"])
+def test_an_atom_that_died_early_comes_back_only_with_unit_mass(rule):
+    """Target {0 w.p. 0.05, 100 w.p. 0.95}; the atom meant for 0 starts at 20 with logit
+    -20 (probability 2e-9). Plain SGD, as a network's shared weights would see it (Adam on these four numbers
+    alone would rescale any consistent gradient): the CRPS gradient cannot move the atom (its
+    factor p_k), the unit-mass step can."""
+    g = torch.Generator().manual_seed(0)
+    locs = torch.tensor([[20.0, 90.0, 95.0, 100.0]], requires_grad=True)
+    logits = torch.tensor([[-20.0, 0.0, 0.0, 0.0]], requires_grad=True)
+    opt = torch.optim.SGD([locs, logits], lr=0.05)
+    for _ in range(2000):
+        y = 100.0 * (torch.rand(256, 1, generator=g) < 0.95).float()
+        ones = torch.ones(256, 1)
+        opt.zero_grad()
+        if rule == "crps":
+            mixture_crps(locs, logits.softmax(-1), y, ones).mean().backward()
+        else:
+            mixture_unit_mass_surrogate(locs, logits, y, ones).mean().backward()
+        opt.step()
+    p, z = logits.detach().softmax(-1)[0], locs.detach()[0]
+    low_mass = float(p[z < 50].sum())  # the outcome 0's share of the prediction
+    if rule == "crps":
+        assert low_mass < 0.01
+    else:  # measured 0.052, the atom moving down from 20 (14.8 after 2000 steps)
+        assert low_mass == pytest.approx(0.05, abs=0.01)
+        assert float(z[0]) < 18.0
+
+
 def test_cpt_of_a_mixture_is_the_cpt_value_of_the_discrete_lottery():
     outcomes, probs = torch.tensor([40.0, -10.0, 5.0]), torch.tensor([0.2, 0.3, 0.5])
     params = CPTParams(*(torch.tensor(TK92[k]).view(1, 1, 1) for k in TK92))
@@ -163,6 +209,7 @@ def auction(**kw):
         {"critic_input": "central"},
         {"distribution": "mixture"},
         {"distribution": "mixture", "critic_input": "central"},
+        {"distribution": "mixture", "mixture_loss": "unit_mass", "preact_limit": 2.0},
         {"variant": "cpt"},
         {"variant": "maddpg", "agents": ["neutral", {"policy": "bne"}]},
     ],
@@ -217,6 +264,7 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
         ({"critic_input": "global"}, "critic_input must be one of own, central"),
         ({"n_atoms": 1}, "n_atoms must be an integer >= 2"),
         ({"distribution": "normal"}, "distribution must be one of quantile, mixture"),
+        ({"mixture_loss": "mse"}, "mixture_loss must be one of crps, unit_mass"),
         ({"agents": [TK92, {"policy": "tit-for-tat"}]}, "policy 'tit-for-tat' is unknown"),
         ({"agents": [TK92, {"policy": {"linear": -1}}]}, "linear needs a slope >= 0"),
         ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),

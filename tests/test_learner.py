@@ -379,3 +379,30 @@ def test_resuming_a_finished_run(tmp_path):
     assert (tmp_path / "r" / "metrics.csv").read_text() == before  # nothing retrained
     with pytest.raises(UserError, match="finished run with other settings"):
         train(tiny(iterations=3), tmp_path / "r", resume=True, progress=False)
+
+
+@pytest.mark.parametrize("variant", ["maddpg", "distributional"])
+def test_preact_limit_brings_a_saturated_actor_back(variant):
+    """An actor whose tanh is saturated (pre-activation 8, gradient ~1e-7) stays there without
+    the penalty, and comes back towards the limit with it."""
+
+    def final_pre(limit):
+        config = tiny(variant=variant, preact_limit=limit, updates_per_iteration=20, lr_actor=1e-2)
+        t = Trainer(config)
+        learner = t.setup.learner
+        with torch.no_grad():
+            learner.actor.biases[-1].fill_(8.0)
+        for _ in range(t.config.iterations):
+            t.run_iteration()
+        obs = torch.zeros(learner.G, 4, learner.D)
+        return learner.actor.pre_activation(obs).mean().item()
+
+    assert final_pre(None) > 7.9  # measured 7.98 (maddpg)
+    assert final_pre(2.0) < 6.5  # measured 5.49 (maddpg)
+
+
+def test_preact_limit_penalty_is_zero_inside_the_limit():
+    t = Trainer(tiny(preact_limit=2.0))
+    pre = torch.tensor([-1.9, 0.0, 1.99, 2.5, -3.0]).view(1, 5, 1).expand(t.setup.learner.G, 5, 1)
+    got = t.setup.learner._saturation(pre)
+    torch.testing.assert_close(got, torch.full_like(got, (0.25 + 1.0) / 5))

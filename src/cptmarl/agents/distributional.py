@@ -132,6 +132,41 @@ def mixture_crps(
     return cross.sum((-2, -1)) - 0.5 * spread.sum((-2, -1))
 
 
+def mixture_unit_mass_surrogate(
+    locs: torch.Tensor, logits: torch.Tensor, target_locs: torch.Tensor, target_probs: torch.Tensor
+) -> torch.Tensor:
+    """The ``unit_mass`` training rule of a mixture critic: ``[...]``, a surrogate whose
+    gradient (not its value: log :func:`mixture_crps`) is the step.
+
+    Why: the CRPS gradient in atom ``k``'s location carries a factor ``p_k`` and the softmax
+    adds another to its logit, so an atom whose probability falls near 0 early stops moving and
+    stays dead. A 5% outcome is then left out for good, and CPT, which weighs rare outcomes most,
+    sees a near-sure amount (the lottery). Here every atom moves as if it had unit mass:
+
+    * location ``k`` descends ``g_k = sum_j q_j sign(z_k - y_j) - sum_l p_l sign(z_k - z_l)``,
+      the CRPS gradient divided by ``p_k``;
+    * logit ``k`` descends ``(h_k - mean_l h_l) / s`` with ``h_k = d CRPS / d p_k``, centred so
+      that the logits do not drift together, and divided by the mean spread
+      ``s = (E_Q|Y - Y'| + E_P|Z - Z'|) / 2`` (at least 1e-3) to be free of the return's units.
+
+    Both are descent directions of the CRPS (their inner products with its gradient are
+    ``sum_k p_k g_k^2`` and ``sum_k p_k (h_k - h_bar)^2 / s``, with ``h_bar = sum_k p_k h_k``),
+    and the fixed points with every ``p_k > 0`` are the CRPS's.
+    """
+    with torch.no_grad():
+        p, z = logits.softmax(-1), locs.detach()
+        y, q = target_locs.detach(), target_probs.detach()
+        to_target = z.unsqueeze(-1) - y.unsqueeze(-2)  # [..., K, K']
+        to_self = z.unsqueeze(-1) - z.unsqueeze(-2)  # [..., K, K]
+        q_j, p_l = q.unsqueeze(-2), p.unsqueeze(-2)
+        g = (q_j * to_target.sign()).sum(-1) - (p_l * to_self.sign()).sum(-1)
+        h = (q_j * to_target.abs()).sum(-1) - (p_l * to_self.abs()).sum(-1)
+        pair = q.unsqueeze(-1) * q_j * (y.unsqueeze(-1) - y.unsqueeze(-2)).abs()
+        spread = 0.5 * (pair.sum((-2, -1)) + (p.unsqueeze(-1) * p_l * to_self.abs()).sum((-2, -1)))
+        h = (h - h.mean(-1, keepdim=True)) / spread.clamp_min(1e-3).unsqueeze(-1)
+    return (locs * g).sum(-1) + (logits * h).sum(-1)
+
+
 def mixture_value(
     locs: torch.Tensor, probs: torch.Tensor, params: CPTParams, is_cpt: torch.Tensor
 ) -> torch.Tensor:
@@ -191,12 +226,13 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         return spec.n_quantiles if spec.distribution == "quantile" else 2 * spec.n_atoms
 
     def _dist(self, critic, obs, own, others):
-        """``(atoms, probs)`` ``[S, L, B, K]`` each; probs is None for quantile critics."""
+        """``(atoms, logits)`` ``[S, L, B, K]`` each; logits is None for quantile critics (their
+        atoms are equally likely); a mixture's probabilities are ``logits.softmax(-1)``."""
         out = self._atoms(critic, obs, own, others)
         if self.spec.distribution == "quantile":
             return out, None
         locs, logits = out.chunk(2, dim=-1)
-        return locs, logits.softmax(-1)
+        return locs, logits
 
     def _learners(self, x: torch.Tensor) -> torch.Tensor:
         """Rows of the learning agents along dim 1 (``[S, N, ...]`` -> ``[S, L, ...]``)."""
@@ -243,26 +279,35 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         with torch.no_grad():
             next_obs = batch.next_obs.transpose(1, 2)
             a_next = self._policy(self.target_actor, next_obs)
-            z_next, p_next = self._dist(self.target_critic, next_obs, a_next, a_next)
+            z_next, logits_next = self._dist(self.target_critic, next_obs, a_next, a_next)
             rewards = self._learners(batch.rewards.transpose(1, 2)).unsqueeze(-1)  # [S, L, B, 1]
             not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
             target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
-        z, p = self._dist(self.critic, obs, actions, actions)
-        if p is None:
-            critic_loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)
+        z, logits = self._dist(self.critic, obs, actions, actions)
+        if logits is None:
+            critic_loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)  # [S, L]
+            self._optimise(self.critic_opt, self.critic, critic_loss)
         else:
-            critic_loss = mixture_crps(z, p, target, p_next).mean(-1)  # [S, L]
-        self._optimise(self.critic_opt, self.critic, critic_loss)
+            q_next = logits_next.softmax(-1)
+            if spec.mixture_loss == "unit_mass":
+                step = mixture_unit_mass_surrogate(z, logits, target, q_next).mean(-1)
+                self._optimise(self.critic_opt, self.critic, step)
+                with torch.no_grad():  # what is logged: the CRPS itself
+                    critic_loss = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
+            else:
+                critic_loss = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
+                self._optimise(self.critic_opt, self.critic, critic_loss)
 
-        mu = self._policy(self.actor, obs)
+        pre = self.actor.pre_activation(self._learners(obs).reshape(self.G, -1, self.D))
+        mu = self._policy(self.actor, obs, pre)
         with frozen(self.critic):
-            z_pi, p_pi = self._dist(self.critic, obs, mu, actions)
+            z_pi, logits_pi = self._dist(self.critic, obs, mu, actions)
         is_cpt = self._learners(self.profiles.is_cpt)
-        if p_pi is None:
+        if logits_pi is None:
             value = atoms_value(z_pi, self._learner_params(), is_cpt)
         else:
-            value = mixture_value(z_pi, p_pi, self._learner_params(), is_cpt)
-        actor_loss = -value.mean(-1)  # [S, L]
+            value = mixture_value(z_pi, logits_pi.softmax(-1), self._learner_params(), is_cpt)
+        actor_loss = -value.mean(-1) + self._saturation(pre)  # [S, L]
         if train_actor:  # False during the critic's warm-up: the loss is logged, not used
             self._optimise(self.actor_opt, self.actor, actor_loss)
         self._track_targets()

@@ -67,6 +67,9 @@ class LearnerSpec:
     #: likely atoms) or "mixture" (n_atoms atoms with learned locations and probabilities)
     distribution: str = "quantile"
     n_atoms: int = 8
+    mixture_loss: str = "crps"
+    #: actors: penalise |pre-tanh output| beyond this (None: off), see TrainConfig
+    preact_limit: float | None = None
 
     @property
     def n_agents(self) -> int:
@@ -200,19 +203,26 @@ class CPTMADDPG:
             actions[:, i] = policy(obs[:, i]).to(actions.dtype)
         return actions
 
-    def _policy(self, actor: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
+    def _policy(
+        self, actor: StackedMLP, obs: torch.Tensor, pre: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Noise-free actions ``[S, N, B, A]`` of ``actor`` (fixed agents: their rule) for
-        padded per-agent observations ``[S, N, B, D]``."""
-        a = self._actor_actions(actor, obs) * self.action_mask.view(1, self.N, 1, self.A)
+        padded per-agent observations ``[S, N, B, D]``; ``pre``: the actor's pre-tanh outputs
+        ``[G, B, A]`` for these observations, when already computed."""
+        a = self._actor_actions(actor, obs, pre) * self.action_mask.view(1, self.N, 1, self.A)
         return self._with_fixed(a, obs)
 
-    def _actor_actions(self, actor: StackedMLP, obs: torch.Tensor) -> torch.Tensor:
+    def _actor_actions(
+        self, actor: StackedMLP, obs: torch.Tensor, pre: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Raw outputs ``[S, N, B, A]`` of ``actor`` for padded observations ``[S, N, B, D]``
         (zero rows for agents without networks)."""
         S, N, B, _ = obs.shape
         idx = self.net_index
-        x = obs if idx is None else obs.index_select(1, idx)
-        a = actor(x.reshape(self.G, B, self.D)).view(S, -1, B, self.A)
+        if pre is None:
+            x = obs if idx is None else obs.index_select(1, idx)
+            pre = actor.pre_activation(x.reshape(self.G, B, self.D))
+        a = torch.tanh(pre).view(S, -1, B, self.A)
         if idx is None:
             return a
         return a.new_zeros(S, N, B, self.A).index_copy(1, idx, a)
@@ -295,11 +305,12 @@ class CPTMADDPG:
                     spec.min_terminal,
                 )
         scale, clipped = actor_scale(phi, spec.nu, spec.exp_clip)
-        mu = self.actor(obs_g).view(S, N, B, self.A).transpose(1, 2) * self.action_mask
+        pre = self.actor.pre_activation(obs_g)
+        mu = torch.tanh(pre).view(S, N, B, self.A).transpose(1, 2) * self.action_mask
         mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
         with frozen(self.critic):  # no critic weight gradients from the actor loss
             q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
-        actor_loss = self._masked(-(scale * q_pi.mean(-1)))  # [S, N]
+        actor_loss = self._masked(-(scale * q_pi.mean(-1)) + self._saturation(pre))  # [S, N]
         if train_actor:  # False during the critic's warm-up: the loss is logged, not used
             self._optimise(self.actor_opt, self.actor, actor_loss)
         self._track_targets()
@@ -310,6 +321,18 @@ class CPTMADDPG:
             "scale": scale,
             "clipped": clipped,
         }
+
+    def _saturation(self, pre: torch.Tensor) -> torch.Tensor:
+        """Penalty ``mean relu(|pre| - preact_limit)^2`` per network, ``[S, -1]`` (0 when off).
+
+        ``pre``: ``[G, B, A]`` the actors' outputs before their ``tanh``. Why: where the ``tanh``
+        saturates its gradient vanishes, so an actor pushed to an end of the action range early
+        (by an untrained critic, or by a rival's bids in self-play) cannot come back.
+        """
+        limit = self.spec.preact_limit
+        if limit is None:
+            return pre.new_zeros(self.S, pre.shape[0] // self.S)
+        return (pre.abs() - limit).relu().square().mean((-2, -1)).view(self.S, -1)
 
     def _optimise(self, opt: torch.optim.Optimizer, net: StackedMLP, loss: torch.Tensor) -> None:
         """One step of ``opt`` on the sum of the per-network losses ``loss`` ``[S, N]``."""

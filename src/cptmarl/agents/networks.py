@@ -64,12 +64,17 @@ class StackedMLP(nn.Module):
                 b[rows] = _uniform(b[rows].shape, bound, gen).to(b.device)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.pre_activation(x)
+        return torch.tanh(out) if self.out_tanh else out
+
+    def pre_activation(self, x: torch.Tensor) -> torch.Tensor:
+        """The last layer's output before the ``tanh`` (``[G, B, out]``)."""
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             x = torch.baddbmm(b, x, w)
             if i < last:
                 x = x.relu_()  # in place: baddbmm's backward does not need its output
-        return torch.tanh(x) if self.out_tanh else x
+        return x
 
 
 def _uniform(shape: torch.Size, bound: float, gen: torch.Generator | None) -> torch.Tensor:

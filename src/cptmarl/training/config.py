@@ -22,6 +22,7 @@ ENVS = ("auction", "tag", "spread", "lottery")
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
 CRITIC_INPUTS = ("own", "central")
 DISTRIBUTIONS = ("quantile", "mixture")
+MIXTURE_LOSSES = ("crps", "unit_mass")
 #: Keys a preset may carry that describe it rather than configure training.
 PRESET_META_KEYS = ("name", "description", "paper_ref", "provenance", "base", "experiment")
 
@@ -62,6 +63,10 @@ class TrainConfig:
     #: iterations whose updates train the critics only (the actors start from an informed
     #: critic instead of committing, and saturating their tanh, on an untrained one)
     actor_warmup: int = 0
+    #: actors: penalise mean relu(|pre-tanh output| - preact_limit)^2 (None: off). A tanh
+    #: pushed into saturation has no gradient left to come back with; 2.0 keeps actions within
+    #: +-0.964 of the range's ends at no cost inside.
+    preact_limit: float | None = None
     sigma_start: float = 0.9
     sigma_end: float = 0.1
     nu: float = 1.0
@@ -78,6 +83,9 @@ class TrainConfig:
     #: "mixture": n_atoms atoms with learned locations and probabilities, CRPS loss.
     distribution: str = "quantile"
     n_atoms: int = 8
+    #: how a mixture critic steps: "crps" (its gradient) or "unit_mass" (each atom moves as if
+    #: it had unit mass, so atoms whose probability fell near 0 come back; for rare outcomes)
+    mixture_loss: str = "crps"
     seeds: tuple[int, ...] = (0,)
     device: str = "cpu"
     threads: int = 1
@@ -250,6 +258,14 @@ def validate(c: TrainConfig) -> None:
     _check(
         isinstance(c.n_atoms, int) and not isinstance(c.n_atoms, bool) and c.n_atoms >= 2,
         f"n_atoms must be an integer >= 2, got {c.n_atoms!r}",
+    )
+    _check(
+        c.preact_limit is None or (_is_real(c.preact_limit) and c.preact_limit > 0),
+        f"preact_limit must be null (off) or a number > 0, got {c.preact_limit!r}",
+    )
+    _check(
+        c.mixture_loss in MIXTURE_LOSSES,
+        f"mixture_loss must be one of {', '.join(MIXTURE_LOSSES)}, got {c.mixture_loss!r}",
     )
     _check(
         c.distribution in DISTRIBUTIONS,

@@ -111,6 +111,8 @@ def build(config: TrainConfig) -> Setup:
         critic_input=config.critic_input,
         distribution=config.distribution,
         n_atoms=config.n_atoms,
+        mixture_loss=config.mixture_loss,
+        preact_limit=config.preact_limit,
     )
     init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
     learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG

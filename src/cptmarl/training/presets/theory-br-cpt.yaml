@@ -13,6 +13,7 @@ agents: [{alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weightin
 critic_input: own
 distribution: mixture
 n_atoms: 8
+preact_limit: 2.0
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8

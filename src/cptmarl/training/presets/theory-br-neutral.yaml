@@ -13,6 +13,7 @@ agents: [neutral, {policy: bne}]
 critic_input: own
 distribution: mixture
 n_atoms: 8
+preact_limit: 2.0
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8

@@ -5,12 +5,15 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig9 (ours)
   source: cptmarl theory check T4; the CPT and expected-value optima are computed by cptmarl.envs.lottery
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians', setup: 'our choice: lottery env (one agent per case, exposure theta in [0, 1] to the prospect against a sure amount), distributional variant, critic on own observation and action'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians', setup: 'our choice: lottery env (one agent per case, exposure theta in [0, 1] to the prospect against a sure amount), distributional variant with a mixture critic (8 weighted atoms, unit-mass CRPS steps so that 5% outcomes are not lost), actors kept out of tanh saturation, critic on own observation and action'}
 env: lottery
 variant: distributional
 agents: {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}
 critic_input: own
-n_quantiles: 64
+distribution: mixture
+n_atoms: 8
+mixture_loss: unit_mass
+preact_limit: 2.0
 iterations: 100
 num_envs: 64
 steps_per_iteration: 4
