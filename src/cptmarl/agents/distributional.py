@@ -9,6 +9,14 @@ target networks. A CPT agent's actor maximises the CPT value of the ``M`` equall
 ``cpt_estimate`` over them, i.e. ``u`` applied to the atoms and rank-dependent decision weights
 ``w(k/M) - w((k-1)/M)`` applied to the quantile levels; a neutral agent maximises their mean.
 
+With ``distribution="mixture"`` the critic instead predicts ``K`` atoms with learned locations
+and probabilities, trained on the CRPS (:func:`mixture_crps`; optionally with unit-mass steps,
+:func:`mixture_unit_mass_surrogate`), and the actor ascends the exact CPT value of those
+weighted atoms (:func:`mixture_value`). Why both: a quantile atom is a step function of the
+action when the return has point masses whose probabilities move with it (a bid's win
+probability), and its atom next to a jump of the CDF gets almost no signal; a mixture moves a
+probability smoothly instead (docs/learner.md has the measurements).
+
 What the critic sees decides which risk is left for CPT to weigh. ``critic_input="own"`` (the
 default) conditions on the agent's own observation and action, so the randomness of the others'
 private information and actions stays inside ``Z_i``. ``"central"`` conditions on every
@@ -231,7 +239,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         out = self._atoms(critic, obs, own, others)
         if self.spec.distribution == "quantile":
             return out, None
-        locs, logits = out.chunk(2, dim=-1)
+        locs, logits = out.chunk(2, dim=-1)  # output width 2K
         return locs, logits
 
     def _learners(self, x: torch.Tensor) -> torch.Tensor:
@@ -265,8 +273,8 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
 
     def update(self, batch: Batch, train_actor: bool = True) -> dict[str, torch.Tensor]:
-        """One quantile-critic step, one actor step (unless ``train_actor`` is False) and a
-        Polyak update for every network.
+        """One critic step (quantile-Huber, CRPS or unit-mass), one actor step (unless
+        ``train_actor`` is False) and a Polyak update for every network.
 
         Returns device tensors: ``critic_loss``, ``actor_loss`` (minus the CPT value or mean of
         the predicted distribution at the actor's action), ``phi`` (the same CPT value, for
