@@ -142,10 +142,10 @@ def test_unit_mass_steps_are_crps_descent_directions_with_the_mass_divided_out()
 
 @pytest.mark.parametrize("rule", ["crps", "unit_mass"])
 def test_an_atom_that_died_early_comes_back_only_with_unit_mass(rule):
-    """Target {0 w.p. 0.05, 100 w.p. 0.95}; the atom meant for 0 starts at 20 with logit
-    -20 (probability 2e-9). Plain SGD, as a network's shared weights would see it (Adam on these four numbers
-    alone would rescale any consistent gradient): the CRPS gradient cannot move the atom (its
-    factor p_k), the unit-mass step can."""
+    """Target {0 w.p. 0.05, 100 w.p. 0.95}; the atom meant for 0 starts at 20 with logit -20
+    (probability 2e-9). Plain SGD, as a network's shared weights would see it (Adam on these
+    four numbers alone would rescale any consistent gradient): the CRPS gradient cannot move
+    the atom (its factor p_k), the unit-mass step can."""
     g = torch.Generator().manual_seed(0)
     locs = torch.tensor([[20.0, 90.0, 95.0, 100.0]], requires_grad=True)
     logits = torch.tensor([[-20.0, 0.0, 0.0, 0.0]], requires_grad=True)

@@ -363,3 +363,20 @@ def test_theory_presets_keep_their_budgets_under_a_profile():
     assert m["iterations"] == 40 and m["num_envs"] == 64  # "all" of quick does not apply
     assert rp.run_mapping("theory-br-cpt", "paper", 5)["iterations"] == 100
     assert rp.run_mapping("theory-fourfold", "tiny", 2)["n_quantiles"] == 8
+
+
+def test_progress_lines_say_each_runs_time_and_an_eta(tmp_path):
+    lines = []
+    rp.reproduce(tmp_path, profile="tiny", only="fig5", jobs=1, log=lines.append)
+    done = [m for m in lines if " done " in m]
+    assert len(done) == len(rp.EXPERIMENTS["fig5"][1])
+    assert done[0].startswith("[1/") and "to go" in done[0]
+    assert "to go" not in done[-1]  # nothing left
+    lines.clear()
+    rp.reproduce(tmp_path, profile="tiny", only="fig5", jobs=1, log=lines.append)
+    assert all("(kept)" in m for m in lines if " done " in m)
+
+
+def test_jobs_default_to_the_cores(monkeypatch):
+    monkeypatch.setattr(rp.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    assert rp.available_cores() == 3

@@ -36,10 +36,10 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--jobs",
         type=int,
-        default=1,
-        help="runs trained at once, each in its own process (default 1; e.g. the number of "
-        "cores, with OMP_NUM_THREADS=1); with --backend ray: at most this many trials at once "
-        "(default: as many as the CPUs allow)",
+        default=None,
+        help="runs trained at once, each in its own process with one torch thread (default: "
+        "the machine's cores); with --backend ray: at most this many trials at once (default: "
+        "as many as the CPUs allow)",
     )
     parser.add_argument(
         "--backend",
@@ -73,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
             run_calls,
             storage=args.out / "ray",
             address=args.address,
-            max_concurrent=args.jobs if args.jobs > 1 else None,  # default: as CPUs allow
+            max_concurrent=args.jobs,  # None: as many as the CPUs allow
         )
     result = reproduce(
         args.out,

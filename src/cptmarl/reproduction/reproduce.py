@@ -178,6 +178,14 @@ class _Task:
     render: Path | None
 
 
+def available_cores() -> int:
+    """CPU cores this process may run on (its affinity where the OS reports one)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS, Windows
+        return max(1, os.cpu_count() or 1)
+
+
 def _action(task: _Task) -> str:
     return "keep (finished)" if task.finished else ("resume" if task.resume else "train")
 
@@ -201,18 +209,54 @@ def _run_task(task: _Task, train_fn, evaluate_fn, make_config) -> RunRecord:
     return rec
 
 
+class Progress:
+    """One line per finished run: its time and a rough ETA for the rest.
+
+    The ETA assumes the remaining runs to train take as long as the finished ones did on
+    average, ``jobs`` at a time; kept (already finished) runs cost nothing.
+    """
+
+    def __init__(self, tasks: list[_Task], jobs: int, log: Callable[[str], None]) -> None:
+        self.n, self.jobs, self.log = len(tasks), max(1, jobs), log
+        self.to_train = sum(not t.finished for t in tasks)
+        self.done = self.trained = 0
+        self.train_s = 0.0
+
+    def finished(self, task: _Task, rec: RunRecord) -> None:
+        self.done += 1
+        seconds = rec.train_s + rec.eval_s
+        if not task.finished:
+            self.trained += 1
+            self.train_s += seconds
+        left = self.to_train - self.trained
+        eta = ""
+        if left and self.trained:
+            waves = math.ceil(left / self.jobs)
+            eta = f"; about {_minutes(waves * self.train_s / self.trained)} to go"
+        took = "kept" if task.finished else f"{_minutes(seconds)}"
+        self.log(f"[{self.done}/{self.n}] done {task.preset} ({took}){eta}")
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
+
+
 def _run_parallel(tasks: list[_Task], fns, jobs: int, log) -> list[RunRecord]:
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")
     records: dict[str, RunRecord] = {}
+    progress = Progress(tasks, jobs, log)
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
     try:
-        futures = {t.preset: pool.submit(_run_task, t, *fns) for t in tasks}
-        for preset, fut in futures.items():
-            records[preset] = fut.result()
-            log(f"done {preset}")
+        pending = {pool.submit(_run_task, t, *fns): t for t in tasks}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                task = pending.pop(fut)
+                records[task.preset] = fut.result()
+                progress.finished(task, records[task.preset])
     except BaseException:
         pool.shutdown(wait=True, cancel_futures=True)
         raise
@@ -232,8 +276,9 @@ def _run_with_executor(tasks: list[_Task], fns, executor, log) -> list[RunRecord
             f"{len(failed)} run(s) failed, e.g. {first[0]}: {first[1]}; finished runs are kept, "
             "run the same command again to retry the rest"
         )
+    progress = Progress(tasks, len(tasks), log)
     for t in tasks:
-        log(f"done {t.preset}")
+        progress.finished(t, outcomes[t.preset].value)
     return [outcomes[t.preset].value for t in tasks]
 
 
@@ -264,12 +309,13 @@ def reproduce(
     evaluate_fn: EvaluateFn | None = None,
     make_config: Callable[[dict[str, Any]], Any] | None = None,
     log: Callable[[str], None] = print,
-    jobs: int = 1,
+    jobs: int | None = None,
     executor: Callable[[dict], dict] | None = None,
 ) -> Reproduction:
     """Run (or continue) a reproduction into ``out_dir``; see the module docstring.
 
-    ``jobs > 1`` trains that many runs at once in separate processes (spawned; ``train_fn``,
+    ``jobs`` (default: the cores this process may use, :func:`available_cores`) runs are
+    trained at once; with more than one each runs in its own process (spawned; ``train_fn``,
     ``evaluate_fn`` and ``make_config`` must then be picklable). ``executor`` runs them
     elsewhere instead, e.g. as Ray Tune trials (``cptmarl reproduce --backend ray``).
     """
@@ -282,8 +328,9 @@ def reproduce(
     n_seeds = int(seeds if seeds is not None else PROFILES[profile]["seeds"])
     if not 1 <= n_seeds <= MAX_SEEDS:
         raise UserError(f"--seeds must be between 1 and {MAX_SEEDS}, got {n_seeds}")
+    jobs = available_cores() if jobs is None else jobs
     if jobs < 1:
-        raise UserError("--jobs must be at least 1")
+        raise UserError(f"--jobs must be at least 1, got {jobs}")
     figs = parse_only(only)
     train_fn = train_fn or _default_train
     evaluate_fn = evaluate_fn or _default_evaluate
@@ -335,11 +382,13 @@ def reproduce(
             records = _run_with_executor(tasks, fns, executor, log)
         elif jobs <= 1:
             records = []
+            progress = Progress(tasks, 1, log)
             for i, t in enumerate(tasks, 1):
                 log(f"[{i}/{len(tasks)}] {_action(t)} {t.preset}")
                 if not t.finished:
                     _write_json(out_dir / "requests" / f"{t.preset}.json", t.mapping)
                 records.append(_run_task(t, *fns))
+                progress.finished(t, records[-1])
         else:
             for i, t in enumerate(tasks, 1):
                 log(f"[{i}/{len(tasks)}] queue: {_action(t)} {t.preset}")
