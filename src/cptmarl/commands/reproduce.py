@@ -56,7 +56,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cptmarl.errors import UserError
-    from cptmarl.reproduction.reproduce import reproduce, verdict_counts
+    from cptmarl.reproduction.reproduce import available_cores, reproduce, verdict_counts
 
     executor = None
     if args.address is not None and args.backend != "ray":
@@ -80,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         profile=args.profile,
         seeds=args.seeds,
         only=args.only,
-        jobs=args.jobs,
+        jobs=args.jobs if args.jobs is not None else available_cores(),
         executor=executor,
     )
     for r in result.findings:

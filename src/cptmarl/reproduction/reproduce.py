@@ -309,15 +309,15 @@ def reproduce(
     evaluate_fn: EvaluateFn | None = None,
     make_config: Callable[[dict[str, Any]], Any] | None = None,
     log: Callable[[str], None] = print,
-    jobs: int | None = None,
+    jobs: int = 1,
     executor: Callable[[dict], dict] | None = None,
 ) -> Reproduction:
     """Run (or continue) a reproduction into ``out_dir``; see the module docstring.
 
-    ``jobs`` (default: the cores this process may use, :func:`available_cores`) runs are
-    trained at once; with more than one each runs in its own process (spawned; ``train_fn``,
-    ``evaluate_fn`` and ``make_config`` must then be picklable). ``executor`` runs them
-    elsewhere instead, e.g. as Ray Tune trials (``cptmarl reproduce --backend ray``).
+    ``jobs`` runs are trained at once (``cptmarl reproduce`` defaults to
+    :func:`available_cores`); with more than one each runs in its own process (spawned;
+    ``train_fn``, ``evaluate_fn`` and ``make_config`` must then be picklable). ``executor``
+    runs them elsewhere instead, e.g. as Ray Tune trials (``cptmarl reproduce --backend ray``).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
@@ -328,7 +328,6 @@ def reproduce(
     n_seeds = int(seeds if seeds is not None else PROFILES[profile]["seeds"])
     if not 1 <= n_seeds <= MAX_SEEDS:
         raise UserError(f"--seeds must be between 1 and {MAX_SEEDS}, got {n_seeds}")
-    jobs = available_cores() if jobs is None else jobs
     if jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {jobs}")
     figs = parse_only(only)
