@@ -64,8 +64,8 @@ class TrainConfig:
     #: critic instead of committing, and saturating their tanh, on an untrained one)
     actor_warmup: int = 0
     #: actors: penalise mean relu(|pre-tanh output| - preact_limit)^2 (None: off). A tanh
-    #: pushed into saturation has no gradient left to come back with; 2.0 keeps actions within
-    #: +-0.964 of the range's ends at no cost inside.
+    #: pushed into saturation has no gradient left to come back with; 2.0 keeps actions inside
+    #: [-0.964, 0.964] and costs nothing within it.
     preact_limit: float | None = None
     sigma_start: float = 0.9
     sigma_end: float = 0.1
