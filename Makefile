@@ -5,7 +5,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test lint format bench bench-peers clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,17 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
+
+# cptmarl against the TorchRL MADDPG tutorial and BenchMARL on the same work (the team's timing
+# script in ../shared/peers, which installs the peers into a temporary folder on first use).
+PEERS ?= ../shared/peers/run.sh
+bench-peers: $(STAMP)
+	@test -f $(PEERS) || { echo "bench-peers needs the peers script at $(PEERS) (set PEERS=...)"; exit 2; }
+	{ echo '# cptmarl vs peers'; echo; echo 'Command: `make bench-peers` (THREADS="1 2" $(PEERS))'; \
+	  echo "Machine: $$(nproc) cores, $$(date -u +%Y-%m-%d)"; echo; \
+	  THREADS="1 2" CPT_PY=$(CURDIR)/$(BIN)/python bash $(PEERS) 2>/dev/null | grep -v '^round'; } \
+	  > benchmarks/results/peers.md.tmp && mv benchmarks/results/peers.md.tmp benchmarks/results/peers.md
+	cat benchmarks/results/peers.md
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache
