@@ -224,7 +224,12 @@ def test_fake_pipeline_writes_every_figure_and_row_from_the_runs(tmp_path):
     ids = fnd.finding_ids()
     for fid in ids:
         assert re.search(rf"^\| {re.escape(fid)} \|", md, re.M), fid
-    assert htm.count("data:image/png;base64,") == 9
+    assert htm.count("<figure><img") == 9
+    # the first screen: one summary line per finding, each with its figure's thumbnail
+    summary = htm.split("<section id='summary'>")[1].split("</section>")[0]
+    assert summary.count("<tr class='finding'") == len(ids)
+    assert summary.count("class='thumb'") == len(ids)
+    assert htm.count("data:image/png;base64,") == 9 + len(ids)
     assert "<img" in htm and "src='figures" not in htm
     # the synthetic runs were built so that the paper's findings hold
     verdicts = {r.id: r.verdict for r in result.findings}

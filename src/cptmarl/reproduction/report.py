@@ -8,6 +8,8 @@ from __future__ import annotations
 import base64
 import datetime as _dt
 import html
+import io
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +25,56 @@ PAPER = (
     'Theoretic Multi-Agent Reinforcement Learning", ICML 2025'
 )
 
-Block = tuple  # ("h", level, text) | ("p", text) | ("ul", [items]) | ("table", header, rows)
-#               | ("img", path, caption) | ("pre", text)
+Block = tuple  # ("h", level, text[, anchor]) | ("p", text) | ("ul", [items])
+#               | ("table", header, rows) | ("img", path, caption) | ("pre", text)
+#               | ("summary", [SummaryRow])
+
+#: Verdict -> (mark for Markdown, background colour for HTML). Colour-blind-safe pairs; the
+#: word is always printed beside the colour.
+VERDICT_STYLE: dict[str, tuple[str, str]] = {
+    stats.REPRODUCED: ("✅", "#1a9850"),
+    stats.NOT_REPRODUCED: ("❌", "#d73027"),
+    stats.INCONCLUSIVE: ("⚪", "#f0a202"),
+    fnd.NOT_RUN: ("—", "#9e9e9e"),
+}
+THUMB_SCALE = 0.12  # thumbnails in the summary: this fraction of the figure's PNG size
+
+
+@dataclass(frozen=True)
+class SummaryRow:
+    """One finding on the report's first screen."""
+
+    id: str
+    claim: str
+    verdict: str
+    effect: str  # each part's value [95% CI]
+    figure: str  # figure id, e.g. "fig2"
+    thumb: Path | None  # the figure's PNG, shown small
+
+
+def _ci_width(e) -> str:
+    width = e.hi - e.lo
+    return f"{width:.3g}" if np.isfinite(width) else "nan"
+
+
+def _effect(r) -> str:
+    """Each part's value and 95% CI on one line (the full table adds the CI widths)."""
+    if not r.parts:
+        return "—"
+    if len(r.parts) == 1:
+        return r.parts[0].estimate.fmt()
+    return "; ".join(f"({p.label}) {p.estimate.fmt()}" for p in r.parts)
+
+
+def summary_rows(rep) -> list[SummaryRow]:
+    """The first screen: per finding its claim, verdict, effect with CI, and figure."""
+    rows = []
+    for r in rep.findings:
+        pngs = [p for p in rep.figures.get(r.figure, []) if p.suffix == ".png"]
+        rows.append(
+            SummaryRow(r.id, r.claim, r.verdict, _effect(r), r.figure, pngs[0] if pngs else None)
+        )
+    return rows
 
 
 def _fmt_s(seconds: float) -> str:
@@ -39,7 +89,8 @@ def build_blocks(rep) -> list[Block]:
 
     b: list[Block] = []
     b.append(("h", 1, "cptmarl reproduction report"))
-    b.append(("p", f"Paper: {PAPER}."))
+    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {rep.seeds} seeds."))
+    b.append(("summary", summary_rows(rep)))
     counts: dict[str, int] = {}
     for r in rep.findings:
         counts[r.verdict] = counts.get(r.verdict, 0) + 1
@@ -85,13 +136,22 @@ def build_blocks(rep) -> list[Block]:
             rows.append([r.id, r.claim, "—", "—", "—", f"not run (missing {', '.join(r.missing)})"])
             continue
         stat = "<br>".join(f"({p.label}) {p.statistic}" for p in r.parts)
-        meas = "<br>".join(f"({p.label}) {p.estimate.fmt()}" for p in r.parts)
+        meas = "<br>".join(
+            f"({p.label}) {p.estimate.fmt()}, width {_ci_width(p.estimate)}" for p in r.parts
+        )
         rule = "<br>".join(f"({p.label}) {p.rule}: {p.verdict}" for p in r.parts)
         rows.append([r.id, r.claim, stat, meas, rule, f"**{r.verdict}**"])
     b.append(
         (
             "table",
-            ["id", "claim", "statistic", "value [95% CI]", "rule: part verdict", "verdict"],
+            [
+                "id",
+                "claim",
+                "statistic",
+                "value [95% CI], CI width",
+                "rule: part verdict",
+                "verdict",
+            ],
             rows,
         )
     )
@@ -118,7 +178,7 @@ def build_blocks(rep) -> list[Block]:
 
     for f in rep.figures_selected:
         title = EXPERIMENTS[f][0]
-        b.append(("h", 3, f"{f}: {title}"))
+        b.append(("h", 3, f"{f}: {title}", f))
         pngs = [p for p in rep.figures.get(f, []) if p.suffix == ".png"]
         for p in pngs:
             b.append(("img", p, f"{FIGURE_FILES[f]} — runs: {', '.join(EXPERIMENTS[f][1])}"))
@@ -236,6 +296,17 @@ def render_markdown(blocks: list[Block], base: Path) -> str:
         kind = blk[0]
         if kind == "h":
             out.append("#" * blk[1] + " " + blk[2])
+        elif kind == "summary":
+            out.append("| id | claim | verdict | effect [95% CI] | figure |")
+            out.append("|---|---|---|---|---|")
+            for r in blk[1]:
+                mark = VERDICT_STYLE.get(r.verdict, ("", ""))[0]
+                fig = r.figure
+                if r.thumb is not None:
+                    rel = Path(r.thumb).resolve().relative_to(base.resolve()).as_posix()
+                    fig = f'<a href="{rel}"><img src="{rel}" width="120" alt="{r.figure}"></a>'
+                cells = [r.id, r.claim, f"{mark} **{r.verdict}**", r.effect, fig]
+                out.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
         elif kind == "p":
             out.append(blk[1])
         elif kind == "ul":
@@ -271,12 +342,21 @@ def render_html(blocks: list[Block]) -> str:
         "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
         "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #bbb;padding:4px;"
         "vertical-align:top}pre{background:#f4f4f4;padding:8px;white-space:pre-wrap}"
-        "img{max-width:100%}</style></head><body>",
+        "img{max-width:100%}"
+        "h1{margin:0.3em 0}"
+        "#summary table{font-size:12px;line-height:1.2;width:100%}"
+        "#summary td,#summary th{padding:2px 4px;vertical-align:middle}"
+        "#summary td.effect{font-size:11px}"
+        ".verdict{color:#fff;font-weight:bold;white-space:nowrap;text-align:center}"
+        "img.thumb{height:30px;max-width:none;display:block}</style></head><body>",
     ]
     for blk in blocks:
         kind = blk[0]
         if kind == "h":
-            out.append(f"<h{blk[1]}>{_inline_html(blk[2])}</h{blk[1]}>")
+            anchor = f" id='{html.escape(blk[3])}'" if len(blk) > 3 else ""
+            out.append(f"<h{blk[1]}{anchor}>{_inline_html(blk[2])}</h{blk[1]}>")
+        elif kind == "summary":
+            out.append(_summary_html(blk[1]))
         elif kind == "p":
             out.append(f"<p>{_inline_html(blk[1])}</p>")
         elif kind == "ul":
@@ -298,6 +378,43 @@ def render_html(blocks: list[Block]) -> str:
             out.append(f"<pre>{html.escape(blk[1])}</pre>")
     out.append("</body></html>")
     return "\n".join(out)
+
+
+def _thumbnail(png: Path) -> bytes:
+    """A small PNG of ``png`` (``THUMB_SCALE`` of its size), for the summary."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import image
+
+    buf = io.BytesIO()
+    image.thumbnail(str(png), buf, scale=THUMB_SCALE)
+    return buf.getvalue()
+
+
+def _summary_html(rows: list[SummaryRow]) -> str:
+    """The first screen: a table with a line per finding, verdicts colour-coded."""
+    head = "".join(f"<th>{h}</th>" for h in ("id", "claim", "verdict", "effect [95% CI]", "figure"))
+    body = []
+    for r in rows:
+        colour = VERDICT_STYLE.get(r.verdict, ("", "#9e9e9e"))[1]
+        fig = html.escape(r.figure)
+        if r.thumb is not None:
+            data = base64.b64encode(_thumbnail(Path(r.thumb))).decode("ascii")
+            fig = (
+                f"<a href='#{fig}'><img class='thumb' alt='{fig}' "
+                f"src='data:image/png;base64,{data}'></a>"
+            )
+        slug = r.verdict.replace(" ", "-")
+        body.append(
+            f"<tr class='finding' data-verdict='{slug}'><td><b>{html.escape(r.id)}</b></td>"
+            f"<td>{_inline_html(r.claim)}</td>"
+            f"<td class='verdict' style='background:{colour}'>{html.escape(r.verdict)}</td>"
+            f"<td class='effect'>{_inline_html(r.effect)}</td><td>{fig}</td></tr>"
+        )
+    return (
+        "<section id='summary'><table><tr>" + head + "</tr>" + "".join(body) + "</table></section>"
+    )
 
 
 def write_report(rep) -> tuple[Path, Path]:
