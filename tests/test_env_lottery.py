@@ -88,6 +88,16 @@ def test_ev_and_tk92_optima_are_far_apart(name):
     assert cpt_optimal_exposure(name, CPTParams.risk_neutral()) == ev
 
 
+@pytest.mark.parametrize("name", list(LOTTERY_CASES))
+def test_tk92_value_has_one_local_maximum(name):
+    """The design promise that keeps gradient learners honest: CPT(R(theta)) rises to its
+    maximum and then falls (no second, local maximum where a learner could be trapped)."""
+    theta = torch.linspace(0.0, 1.0, 2001, dtype=torch.float64)
+    v = exposure_cpt_value(name, theta, TK92)
+    k = int(v.argmax())
+    assert bool((v[1 : k + 1] >= v[:k]).all()) and bool((v[k + 1 :] <= v[k:-1]).all()), name
+
+
 def test_fourfold_directions_under_tk92():
     """Risk aversion for likely gains and unlikely losses, risk seeking for unlikely gains and
     likely losses, and rejection of the positive-EV mixed gamble."""
@@ -97,12 +107,12 @@ def test_fourfold_directions_under_tk92():
 
 
 def test_reference_point_changes_the_optimum():
-    """With ref = 100 (the agent expected the prize) gain_high is all losses: the sure 88 is a
-    sure loss of 12, the prospect a 5% loss of 100, and CPT is risk seeking in losses:
-    -2.25 * 12^0.88 = -20.0 < -w-(0.05) * 2.25 * 100^0.88 = -14.4."""
+    """With ref = 100 (the agent expected the prize) gain_high is all losses: the sure 90.5 is a
+    sure loss of 9.5, the prospect a 5% loss of 100, and CPT is risk seeking in losses:
+    -2.25 * 9.5^0.88 = -16.3 < -w-(0.05) * 2.25 * 100^0.88 = -14.4."""
     assert cpt_optimal_exposure("gain_high", TK92) == 0.0
     assert cpt_optimal_exposure("gain_high", TK92.replace(ref=100.0)) == 1.0
-    assert u(-12.0) < -tk_w(0.05, 0.69) * 2.25 * 100**0.88
+    assert u(-9.5) < -tk_w(0.05, 0.69) * 2.25 * 100**0.88
 
 
 def test_case_lottery_and_values():
@@ -110,7 +120,7 @@ def test_case_lottery_and_values():
     assert out.tolist() == [[0.0, 0.0], [55.0, -50.0], [110.0, -100.0]]
     assert probs.tolist() == [[0.5, 0.5]] * 3
     v = exposure_cpt_value("loss_high", 0.25, TK92)
-    assert math.isclose(float(v), cpt_two(-0.25 * 100 - 0.75 * 88, 0.95, -0.75 * 88), rel_tol=1e-12)
+    assert math.isclose(float(v), cpt_two(-0.25 * 100 - 0.75 * 92, 0.95, -0.75 * 92), rel_tol=1e-12)
     assert float(action_to_exposure(torch.tensor(-3.0))) == 0.0
     assert exposure_to_action(0.75) == 0.5
     with pytest.raises(UserError, match="unknown lottery case"):
@@ -137,14 +147,14 @@ def test_env_rules_and_reward_distribution():
         freq = float((risky == c.x_win).float().mean())
         assert abs(freq - c.p) < 4 * math.sqrt(c.p * (1 - c.p) / 20_000)
         assert torch.equal(info["metrics"][f"exposure_{c.name}"], info["exposure"][:, i])
-    assert bool((rew[:, 0] == 88.0).all())  # theta = 0: the sure amount
+    assert bool((rew[:, 0] == 90.5).all())  # theta = 0: the sure amount
 
 
 def test_env_subset_of_cases():
     env = make_env("lottery", 3, seed=0, cases=["mixed", "gain_low"])
     assert env.agent_names == ["mixed", "gain_low"] and env.obs_dims == [2, 2]
     _, rew, *_ = env.step([torch.full((3, 1), -1.0)] * 2)
-    assert rew.tolist() == [[0.0, 7.5]] * 3
+    assert rew.tolist() == [[0.0, 6.25]] * 3
 
 
 def test_pettingzoo_lottery_passes_parallel_api_test():

@@ -61,16 +61,22 @@ class LotteryCase(NamedTuple):
         return self.p * self.x_win + (1.0 - self.p) * self.x_lose
 
 
-#: The built-in cases, in agent order. ``sure`` lies between E[X] and the TK92 certainty
-#: equivalent of X (gain_high: E 95, CE 76.9; gain_low: 5, 10.0; loss_high: -95, -83.1;
-#: loss_low: -5, -8.3; mixed: 5, -20.8), so the EV and TK92 optima are at opposite ends.
+#: The built-in cases, in agent order. ``sure`` lies a quarter of the way from E[X] to the TK92
+#: certainty equivalent of X (gain_high: E 95, CE 76.9; gain_low: 5, 10.0; loss_high: -95,
+#: -83.1; loss_low: -6.9, -10.7), so the EV and TK92 optima are at opposite ends, and TK92's
+#: preference is strong: |dCPT/dtheta| >= 1.38 away from the optimum (at the midpoint between
+#: E[X] and CE it fell to 0.58, and small critic errors then flipped a learner's direction).
+#: mixed keeps the classic sure 0 (accept or reject the coin). Under TK92 each case's
+#: CPT(theta) has one local maximum, so gradient ascent cannot be trapped; loss_low's small
+#: loss of 2 is why (with 0 there, u's infinite slope at 0 made theta = 1 a second, local
+#: maximum, and learners that reached it early stayed there).
 LOTTERY_CASES: dict[str, LotteryCase] = {
     c.name: c
     for c in (
-        LotteryCase("gain_high", 100.0, 0.0, 0.95, 88.0, "likely gain: CPT takes the sure 88"),
-        LotteryCase("gain_low", 100.0, 0.0, 0.05, 7.5, "long shot: CPT gambles, EV takes 7.5"),
-        LotteryCase("loss_high", -100.0, 0.0, 0.95, -88.0, "likely loss: CPT gambles"),
-        LotteryCase("loss_low", -100.0, 0.0, 0.05, -6.5, "unlikely loss: CPT insures"),
+        LotteryCase("gain_high", 100.0, 0.0, 0.95, 90.5, "likely gain: CPT takes the sure 90.5"),
+        LotteryCase("gain_low", 100.0, 0.0, 0.05, 6.25, "long shot: CPT gambles, EV takes 6.25"),
+        LotteryCase("loss_high", -100.0, 0.0, 0.95, -92.0, "likely loss: CPT gambles"),
+        LotteryCase("loss_low", -100.0, -2.0, 0.05, -7.8, "unlikely loss: CPT insures"),
         LotteryCase("mixed", 110.0, -100.0, 0.5, 0.0, "+110/-100 coin: loss aversion rejects"),
     )
 }
