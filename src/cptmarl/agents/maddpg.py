@@ -164,8 +164,12 @@ class CPTMADDPG:
         self.target_critic.load_state_dict(self.critic.state_dict())
         for p in (*self.target_actor.parameters(), *self.target_critic.parameters()):
             p.requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=spec.lr_actor)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=spec.lr_critic)
+        # fused: one kernel for all of a network's tensors (12% off a CPU update at batch 128,
+        # benchmarks/results/learner.md); the same Adam, up to float rounding
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=spec.lr_actor, fused=True)
+        self.critic_opt = torch.optim.Adam(
+            self.critic.parameters(), lr=spec.lr_critic, fused=True
+        )
         # Action-slot masks: which padded action entries are real, [N, A].
         self.action_mask = torch.zeros(N, self.A, device=self.device)
         for i, a in enumerate(spec.action_dims):
