@@ -71,35 +71,54 @@ def test_f2_extreme_lower_calmer_slower_reproduces():
     assert r.verdict == "not reproduced"
 
 
-def test_f3_faster_early_same_final():
-    base = spread_run("spread-baseline", 15, 2.5)
-    fast = spread_run("spread-moderate", 3, 2.5, seed0=9)
-    r = verdict("F3", {"spread-baseline": base, "spread-moderate": fast})
+# Spread's two settings: (finding id suffix, preset suffix); F3-F5 are decided on the distance
+# reward, and the same rules are reported on the paper-text indicator reward.
+SETTINGS = pytest.mark.parametrize("fid_suffix, ps", [("", "-distance"), ("-indicator", "")])
+
+
+@SETTINGS
+def test_f3_faster_early_same_final(fid_suffix, ps):
+    base = spread_run("spread-baseline" + ps, 15, 2.5)
+    fast = spread_run("spread-moderate" + ps, 3, 2.5, seed0=9)
+    fid = "F3" + fid_suffix
+    r = verdict(fid, {"spread-baseline" + ps: base, "spread-moderate" + ps: fast})
     assert r.verdict == "reproduced"
-    worse = spread_run("spread-moderate", 3, 1.0, seed0=9)
-    r = verdict("F3", {"spread-baseline": base, "spread-moderate": worse})
+    worse = spread_run("spread-moderate" + ps, 3, 1.0, seed0=9)
+    r = verdict(fid, {"spread-baseline" + ps: base, "spread-moderate" + ps: worse})
     assert r.parts[1].verdict == "not reproduced"
     assert r.verdict == "not reproduced"
 
 
-def test_f4_lower_coverage():
-    base = spread_run("spread-baseline", 5, 2.5)
-    low = spread_run("spread-extreme", 5, 1.0, seed0=3)
-    assert verdict("F4", {"spread-baseline": base, "spread-extreme": low}).verdict == "reproduced"
-    high = spread_run("spread-extreme", 5, 2.9, seed0=3)
-    assert verdict("F4", {"spread-baseline": base, "spread-extreme": high}).verdict == (
-        "not reproduced"
-    )
+@SETTINGS
+def test_f4_lower_coverage(fid_suffix, ps):
+    base = spread_run("spread-baseline" + ps, 5, 2.5)
+    low = spread_run("spread-extreme" + ps, 5, 1.0, seed0=3)
+    fid = "F4" + fid_suffix
+    runs = {"spread-baseline" + ps: base, "spread-extreme" + ps: low}
+    assert verdict(fid, runs).verdict == "reproduced"
+    runs["spread-extreme" + ps] = spread_run("spread-extreme" + ps, 5, 2.9, seed0=3)
+    assert verdict(fid, runs).verdict == "not reproduced"
 
 
-def test_f5_non_inferiority_margin_uses_landmarks():
-    opaque = spread_run("spread-obs-opaque", 5, 1.5, n_landmarks=2)
-    same = spread_run("spread-obs-mixed", 5, 1.5, seed0=4, n_landmarks=2)
-    worse = spread_run("spread-obs-mixed", 5, 0.8, seed0=4, n_landmarks=2)
-    runs = {"spread-obs-opaque": opaque, "spread-obs-mixed": same}
-    assert verdict("F5", runs).verdict == "reproduced"
-    runs["spread-obs-mixed"] = worse
-    assert verdict("F5", runs).verdict == "not reproduced"
+@SETTINGS
+def test_f5_non_inferiority_margin_uses_landmarks(fid_suffix, ps):
+    opaque = spread_run("spread-obs-opaque" + ps, 5, 1.5, n_landmarks=2)
+    same = spread_run("spread-obs-mixed" + ps, 5, 1.5, seed0=4, n_landmarks=2)
+    worse = spread_run("spread-obs-mixed" + ps, 5, 0.8, seed0=4, n_landmarks=2)
+    runs = {"spread-obs-opaque" + ps: opaque, "spread-obs-mixed" + ps: same}
+    assert verdict("F5" + fid_suffix, runs).verdict == "reproduced"
+    runs["spread-obs-mixed" + ps] = worse
+    assert verdict("F5" + fid_suffix, runs).verdict == "not reproduced"
+
+
+def test_the_settings_use_their_own_runs():
+    """F4 reads the distance arms only, F4-indicator the indicator arms only."""
+    good = {
+        "spread-baseline-distance": spread_run("spread-baseline-distance", 5, 2.5),
+        "spread-extreme-distance": spread_run("spread-extreme-distance", 5, 1.0, seed0=3),
+    }
+    assert verdict("F4", good).verdict == "reproduced"
+    assert verdict("F4-indicator", good).verdict == "not run"
 
 
 def _drifting(seed, scale):
@@ -202,20 +221,15 @@ def test_coverage_at_the_floor_in_both_arms_is_inconclusive():
         r.columns["env/covered_landmarks@end"][:] = 0.0
         return r
 
-    runs = {
-        n: zero_cov(n)
-        for n in (
-            "spread-baseline",
-            "spread-moderate",
-            "spread-extreme",
-            "spread-obs-opaque",
-            "spread-obs-mixed",
-        )
-    }
-    for fid in ("F4", "F5"):
+    names = ("spread-baseline", "spread-moderate", "spread-extreme")
+    names += ("spread-obs-opaque", "spread-obs-mixed")
+    runs = {n + ps: zero_cov(n + ps) for n in names for ps in ("", "-distance")}
+    for fid in ("F4", "F5", "F4-indicator", "F5-indicator"):
         r = verdict(fid, runs)
         assert r.verdict == "inconclusive" and fnd.FLOOR_NOTE in r.details
     assert verdict("F3", runs).parts[1].verdict == "inconclusive"
+    assert verdict("F3-indicator", runs).parts[1].verdict == "inconclusive"
     # One arm off the floor: the rule does not apply.
     lifted = dict(runs, **{"spread-baseline": spread_run("spread-baseline", 5, 1.0)})
-    assert verdict("F4", lifted).verdict == "reproduced"
+    assert verdict("F4-indicator", lifted).verdict == "reproduced"
+    assert verdict("F4", lifted).verdict == "inconclusive"

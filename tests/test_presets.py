@@ -17,6 +17,14 @@ EXPECTED = {
     "spread-obs-opaque",
     "spread-obs-mixed",
     "spread-obs-averse",
+    # the same Spread rows on the distance reward (F3-F5, as the authors' code trained them)
+    "spread-baseline-distance",
+    "spread-moderate-distance",
+    "spread-extreme-distance",
+    "spread-pair-baseline-distance",
+    "spread-obs-opaque-distance",
+    "spread-obs-mixed-distance",
+    "spread-obs-averse-distance",
     "spread-dynamic",
     "spread-dynamic-moderate",
     "spread-dynamic-extreme",
@@ -44,6 +52,10 @@ def test_all_presets_present_with_metadata_and_provenance():
         prov = presets.provenance(name)
         assert prov["cpt_params"] and prov["setup"]
         assert prov["cpt_params"].startswith(("paper", "our choice"))
+        if data["env"] == "spread" and "dynamic" not in name:  # the reward, in the provenance
+            reward = data["env_kwargs"]["reward"]
+            assert prov["reward"].startswith("distance" if reward == "distance" else "indicator")
+            assert (reward == "distance") == name.endswith("-distance")
 
 
 def test_every_preset_builds_a_valid_config():

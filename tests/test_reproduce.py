@@ -86,6 +86,8 @@ SHAPES = {
     "spread-obs-mixed": (10, 4, 0.3),
     "spread-obs-averse": (8, 4, 0.3),
 }
+# the distance-reward arms of Figures 2-3 (F3-F5) take the same shapes as the indicator ones
+SHAPES.update({f"{k}-distance": v for k, v in list(SHAPES.items()) if k.startswith("spread")})
 
 
 class FakeTrainer:
@@ -214,7 +216,7 @@ def _run(out, **kw):
 
 def test_fake_pipeline_writes_every_figure_and_row_from_the_runs(tmp_path):
     result, train, ev = _run(tmp_path, profile="quick", seeds=4)
-    assert len(train.calls) == 23 and all(not r for _, r in train.calls)
+    assert len(train.calls) == 30 and all(not r for _, r in train.calls)
     figs = tmp_path / "figures"
     for stem in FIGURE_FILES.values():
         assert (figs / f"{stem}.png").stat().st_size > 1000
@@ -271,13 +273,13 @@ def test_resume_keeps_finished_runs_and_continues_interrupted(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         _run(tmp_path, profile="quick", seeds=2, train=train)
     done_before = [n for n, _ in train.calls]
-    assert done_before[-1] == "spread-baseline" and len(done_before) == 4
+    assert done_before[-1] == "spread-baseline" and len(done_before) == 7
     train2, ev2 = FakeTrainer(), FakeEvaluate()
     _run(tmp_path, profile="quick", seeds=2, train=train2, ev=ev2)
     names = [n for n, _ in train2.calls]
     assert names[0] == "spread-baseline" and train2.calls[0][1] is True  # resumed
     assert not set(names) & set(done_before[:-1])  # finished runs were kept
-    assert len(names) == 20  # 23 runs, 3 finished before the interrupt
+    assert len(names) == 24  # 30 runs, 6 finished before the interrupt
     train3, ev3 = FakeTrainer(), FakeEvaluate()
     _run(tmp_path, profile="quick", seeds=2, train=train3, ev=ev3)
     assert train3.calls == [] and ev3.calls == []

@@ -62,7 +62,11 @@ def _panel(ax, runs: dict[str, RunData], presets, metric, title, ylabel) -> None
         run = runs[p]
         matrix = metric(run)
         _curve(
-            ax, run.iterations, matrix, f"{LABELS.get(p, p)} (n={len(run.seeds)})", COLORS[k % 5]
+            ax,
+            run.iterations,
+            matrix,
+            f"{LABELS.get(p.removesuffix(fnd.DISTANCE), p)} (n={len(run.seeds)})",
+            COLORS[k % 5],
         )
     ax.set_title(title, fontsize=10)
     ax.set_xlabel("iteration")
@@ -104,25 +108,37 @@ def _fig1(runs, out_dir):
     return _save(fig, out_dir, "fig1"), ""
 
 
-def _spread_panels(runs, presets, fig_id, title):
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    _panel(axes[0], runs, presets, lambda r: r.col("reward/mean"), "Mean agent reward", "reward")
-    _panel(axes[1], runs, presets, fnd.coverage, "Coverage at episode end", "landmarks covered")
+#: Spread figures' rows: (preset suffix, what the row's runs were trained on).
+SPREAD_SETTINGS = (
+    (fnd.DISTANCE, "distance reward (the authors' code; decides F3-F5)"),
+    (fnd.INDICATOR, "indicator reward (the paper's text)"),
+)
+
+
+def _spread_panels(runs, presets, title):
+    """Reward and coverage, one row per reward setting (``presets``: the distance names)."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    for row, (suffix, setting) in zip(axes, SPREAD_SETTINGS, strict=True):
+        names = [p.removesuffix(fnd.DISTANCE) + suffix for p in presets]
+        reward = lambda r: r.col("reward/mean")  # noqa: E731
+        _panel(row[0], runs, names, reward, f"Mean agent reward: {setting}", "reward")
+        _panel(row[1], runs, names, fnd.coverage, "Coverage at episode end", "landmarks covered")
     fig.suptitle(title)
+    fig.tight_layout()
     return fig
 
 
 def _fig2(runs, out_dir):
     presets = ("spread-baseline", "spread-moderate", "spread-extreme")
-    fig = _spread_panels(runs, presets, "fig2", "Figure 2 - Simple Spread: baseline vs CPT")
+    presets = tuple(p + fnd.DISTANCE for p in presets)
+    fig = _spread_panels(runs, presets, "Figure 2 - Simple Spread: baseline vs CPT")
     return _save(fig, out_dir, "fig2"), ""
 
 
 def _fig3(runs, out_dir):
     presets = ("spread-pair-baseline", "spread-obs-opaque", "spread-obs-mixed", "spread-obs-averse")
-    fig = _spread_panels(
-        runs, presets, "fig3", "Figure 3 - Observability of each other's utilities"
-    )
+    presets = tuple(p + fnd.DISTANCE for p in presets)
+    fig = _spread_panels(runs, presets, "Figure 3 - Observability of each other's utilities")
     return _save(fig, out_dir, "fig3"), ""
 
 

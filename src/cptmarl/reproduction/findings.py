@@ -26,6 +26,11 @@ Verdict rules, all on the statistic's 95% CI [lo, hi]:
   landmark): a coverage comparison in which both arms have zero final coverage in every seed is
   inconclusive — two runs stuck at the floor are evidence neither of a difference nor of
   equality. It can only turn a verdict into "inconclusive", never into "reproduced".
+* Spread's two settings (added before any distance-reward run was looked at): F3-F5 are decided
+  on arms trained on the distance reward, as the authors' public code trained Spread (presets
+  ``spread-*-distance``); coverage is measured at episode end as before. The same statistics
+  and rules on the paper-text indicator-reward arms are reported as F3-indicator to
+  F5-indicator, floor rule included.
 """
 
 from __future__ import annotations
@@ -239,8 +244,13 @@ def _f2(runs):
     return [_diff(me, mb), _ratio(se, sb), _diff(ce, cb)], details
 
 
-def _f3(runs):
-    base, mod = runs["spread-baseline"], runs["spread-moderate"]
+#: Spread's two settings: the distance reward (the authors' code; F3-F5) and the paper's
+#: indicator reward (F3-indicator .. F5-indicator). Preset names carry the setting's suffix.
+DISTANCE, INDICATOR = "-distance", ""
+
+
+def _f3(runs, suffix: str = DISTANCE):
+    base, mod = runs["spread-baseline" + suffix], runs["spread-moderate" + suffix]
     eb = per_seed(base.col("reward/mean"), early)
     em = per_seed(mod.col("reward/mean"), early)
     fb, fm = per_seed(coverage(base), final), per_seed(coverage(mod), final)
@@ -252,19 +262,20 @@ def _f3(runs):
     return [_diff(em, eb), _coverage_diff(fm, fb)], details
 
 
-def _f4(runs):
-    base, ext = runs["spread-baseline"], runs["spread-extreme"]
+def _f4(runs, suffix: str = DISTANCE):
+    base, ext = runs["spread-baseline" + suffix], runs["spread-extreme" + suffix]
     fb, fe = per_seed(coverage(base), final), per_seed(coverage(ext), final)
     details = f"{_fmt_means('baseline', fb)}; {_fmt_means('extreme', fe)}{_floor_note(fe, fb)}"
     return [_coverage_diff(fe, fb)], details
 
 
-def _f5(runs):
-    opaque, mixed = runs["spread-obs-opaque"], runs["spread-obs-mixed"]
+def _f5(runs, suffix: str = DISTANCE):
+    opaque, mixed = runs["spread-obs-opaque" + suffix], runs["spread-obs-mixed" + suffix]
     fo, fm = per_seed(coverage(opaque), final), per_seed(coverage(mixed), final)
     details = f"{_fmt_means('opaque', fo)}; {_fmt_means('transparent', fm)}{_floor_note(fm, fo)}"
-    if "spread-obs-averse" in runs:
-        fa = per_seed(coverage(runs["spread-obs-averse"]), final)
+    averse = "spread-obs-averse" + suffix
+    if averse in runs:
+        fa = per_seed(coverage(runs[averse]), final)
         details += f"; {_fmt_means('risk-averse pair (transparent)', fa)}"
     return [_coverage_diff(fm, fo)], details
 
@@ -424,7 +435,7 @@ def _build() -> list[Finding]:
             "F3",
             "Simple Spread: moderate CPT learns faster early, with similar final coverage",
             "fig2",
-            ("spread-baseline", "spread-moderate"),
+            ("spread-baseline-distance", "spread-moderate-distance"),
             (
                 (
                     "early",
@@ -447,7 +458,7 @@ def _build() -> list[Finding]:
             "F4",
             "Simple Spread: extreme CPT lowers final coverage",
             "fig2",
-            ("spread-baseline", "spread-extreme"),
+            ("spread-baseline-distance", "spread-extreme-distance"),
             (
                 (
                     "final coverage",
@@ -466,7 +477,7 @@ def _build() -> list[Finding]:
             "keeps "
             "coverage at the opaque level",
             "fig3",
-            ("spread-obs-opaque", "spread-obs-mixed"),
+            ("spread-obs-opaque-distance", "spread-obs-mixed-distance"),
             (
                 (
                     "final coverage",
@@ -479,6 +490,20 @@ def _build() -> list[Finding]:
             (None,),  # type: ignore[arg-type]
         )
     )
+    # F3-F5 again in the paper's indicator-reward setting (same statistics, rules, floor rule)
+    for paper in [x for x in f if x.id in ("F3", "F4", "F5")]:
+        compute = {"F3": _f3, "F4": _f4, "F5": _f5}[paper.id]
+        f.append(
+            Finding(
+                f"{paper.id}-indicator",
+                f"(indicator reward, the paper's text) {paper.claim}",
+                paper.figure,
+                tuple(p.removesuffix(DISTANCE) for p in paper.presets),
+                paper.definition,
+                lambda runs, c=compute: c(runs, INDICATOR),
+                paper.decide,
+            )
+        )
     for variant, fid in (
         ("spread-dynamic", "F6"),
         ("spread-dynamic-moderate", "F6-moderate"),
@@ -603,11 +628,12 @@ FINDINGS = _build()
 
 def _bind_margins(finding: Finding, runs: dict[str, RunData]) -> Finding:
     """Fill in the coverage margin (depends on the run's number of landmarks)."""
-    if finding.id not in ("F3", "F5"):
+    base_id = finding.id.removesuffix("-indicator")
+    if base_id not in ("F3", "F5"):
         return finding
     key = finding.presets[0]
     m = COVERAGE_MARGIN * (n_landmarks(runs[key]) if key in runs else 3)
-    if finding.id == "F3":
+    if base_id == "F3":
         decide = (finding.decide[0], lambda e: stats.within(e, m))
     else:
         decide = (lambda e: stats.not_below(e, m),)

@@ -14,12 +14,29 @@ EXPERIMENTS: dict[str, tuple[str, tuple[str, ...]]] = {
         ("tag-baseline", "tag-moderate", "tag-extreme"),
     ),
     "fig2": (
-        "Simple Spread: baseline vs moderate vs extreme CPT",
-        ("spread-baseline", "spread-moderate", "spread-extreme"),
+        "Simple Spread: baseline vs moderate vs extreme CPT (distance reward; indicator below)",
+        (
+            "spread-baseline-distance",
+            "spread-moderate-distance",
+            "spread-extreme-distance",
+            "spread-baseline",
+            "spread-moderate",
+            "spread-extreme",
+        ),
     ),
     "fig3": (
-        "Observability: opaque vs transparent risk-seeking + risk-averse pair, risk-averse pair",
-        ("spread-pair-baseline", "spread-obs-opaque", "spread-obs-mixed", "spread-obs-averse"),
+        "Observability: opaque vs transparent risk-seeking + risk-averse pair, risk-averse pair "
+        "(distance reward; indicator below)",
+        (
+            "spread-pair-baseline-distance",
+            "spread-obs-opaque-distance",
+            "spread-obs-mixed-distance",
+            "spread-obs-averse-distance",
+            "spread-pair-baseline",
+            "spread-obs-opaque",
+            "spread-obs-mixed",
+            "spread-obs-averse",
+        ),
     ),
     "fig4": (
         "Dynamic CPT parameters vs baseline",

@@ -343,12 +343,12 @@ def render_html(blocks: list[Block]) -> str:
         "table{border-collapse:collapse;font-size:0.85em}td,th{border:1px solid #bbb;padding:4px;"
         "vertical-align:top}pre{background:#f4f4f4;padding:8px;white-space:pre-wrap}"
         "img{max-width:100%}"
-        "h1{margin:0.3em 0}"
-        "#summary table{font-size:12px;line-height:1.2;width:100%}"
-        "#summary td,#summary th{padding:2px 4px;vertical-align:middle}"
-        "#summary td.effect{font-size:11px}"
+        "h1{margin:0.2em 0;font-size:1.6em}"
+        "#summary table{font-size:11px;line-height:1.15;width:100%}"
+        "#summary td,#summary th{padding:1px 4px;vertical-align:middle}"
+        "#summary td.effect{font-size:10px}"
         ".verdict{color:#fff;font-weight:bold;white-space:nowrap;text-align:center}"
-        "img.thumb{height:30px;max-width:none;display:block}</style></head><body>",
+        "img.thumb{height:26px;max-width:none;display:block}</style></head><body>",
     ]
     for blk in blocks:
         kind = blk[0]

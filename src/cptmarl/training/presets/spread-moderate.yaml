@@ -8,7 +8,9 @@ paper_ref:
   source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
   provenance: {cpt_params: paper, setup: 'our choice: all three agents carry the row''s parameters; 100
-      iterations'}
+      iterations', reward: 'indicator, as the paper''s text defines it (covered landmarks - collisions,
+      a landmark covered within d_cov = 0.1); the report''s second setting (the -distance preset is the
+      first)'}
 env: spread
 env_kwargs: {n_agents: 3, n_landmarks: 3, reward: cover, max_steps: 100}
 variant: cpt

@@ -8,7 +8,9 @@ paper_ref:
   source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
   provenance: {cpt_params: paper (agent parameters), setup: 'our choice: the opaque reference runs the
-      same two agents with variant cpt; 100 iterations'}
+      same two agents with variant cpt; 100 iterations', reward: 'indicator, as the paper''s text defines
+      it (covered landmarks - collisions, a landmark covered within d_cov = 0.1); the report''s second
+      setting (the -distance preset is the first)'}
 env: spread
 env_kwargs: {n_agents: 2, n_landmarks: 2, reward: cover, max_steps: 100}
 variant: cpt

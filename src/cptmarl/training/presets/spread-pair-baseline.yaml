@@ -9,7 +9,9 @@ paper_ref:
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
   provenance: {cpt_params: 'our choice: not a Table 1 row', setup: 'our choice: Table 1 gives two agents
       for the observability and dynamic rows, so these experiments use 2 agents / 2 landmarks and get
-      their own risk-neutral reference'}
+      their own risk-neutral reference', reward: 'indicator, as the paper''s text defines it (covered
+      landmarks - collisions, a landmark covered within d_cov = 0.1); the report''s second setting (the
+      -distance preset is the first)'}
 env: spread
 env_kwargs: {n_agents: 2, n_landmarks: 2, reward: cover, max_steps: 100}
 variant: maddpg

@@ -1,0 +1,24 @@
+# cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
+name: spread-extreme-distance
+description: Simple Spread, extreme CPT (risk-averse) for all agents (Figures 2, 7); trained on the distance
+  reward.
+paper_ref:
+  table1_row: Simple Spread / Extreme CPT (risk-averse)
+  figure: Figures 2 and 7
+  source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
+    (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
+  provenance: {cpt_params: paper, setup: 'our choice: all three agents carry the row''s parameters; 100
+      iterations', reward: 'distance, as the authors'' public code trained Spread (MPE/VMAS: -sum over
+      landmarks of the nearest agent''s distance - collisions); coverage at episode end is measured as
+      in the indicator arms (d_cov = 0.1). The report''s first setting for Figures 2-3 and F3-F5'}
+env: spread
+env_kwargs: {n_agents: 3, n_landmarks: 3, reward: distance, max_steps: 100}
+variant: cpt
+agents: {alpha: 0.7, beta: 0.95, lam: 2.5, gamma: 0.61, delta: 0.69, weighting: tk, w_plus_const: 0.2,
+  w_minus_const: 0.8}
+iterations: 100
+num_envs: 10
+steps_per_iteration: 100
+updates_per_iteration: 100
+batch_size: 128
+seeds: [0, 1, 2, 3, 4]
