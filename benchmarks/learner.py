@@ -5,7 +5,9 @@
 
 Writes benchmarks/results/learner.md. Targets (2 cores): stacked >= 1.2x the loop at batch 1024;
 5 stacked seeds <= 0.8x the time per seed-update of one seed; a distributional update <= 1.5x a
-cpt update; a paper-scale Simple Spread run
+cpt update; an update at batch 128 within 1.5x of the time its matmuls take alone (the GEMMs of
+its forward and backward passes, recorded from the update itself and replayed in isolation:
+benchmarks/gemm_replay.py); a paper-scale Simple Spread run
 (200 iterations x (1000 frames + 100 updates at batch 128)) <= 120 s for one seed.
 """
 
@@ -20,6 +22,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from gemm_replay import record_matmuls, replay_seconds  # noqa: E402
 from loop_maddpg import LoopMADDPG  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
@@ -54,20 +57,109 @@ def time_it(fn, repeats: int, warmup: int = 5) -> float:
     return (time.perf_counter() - t0) / repeats
 
 
-def stacked_update_s(S: int, B: int, variant: str, repeats: int, **spec_kw) -> float:
+def make_learner(S: int, variant: str, **spec_kw) -> CPTMADDPG:
     # CPT variants with TK92 agents (their CPT pieces run); maddpg with neutral ones
     risks = [AgentRisk(None if variant == "maddpg" else CPTParams.tk92())] * N
     spec = LearnerSpec(
         n_seeds=S, obs_dims=(D,) * N, action_dims=(A,) * N, variant=variant, **spec_kw
     )
     cls = DistributionalCPTMADDPG if variant == "distributional" else CPTMADDPG
-    learner = cls(
+    return cls(
         spec,
         build_profiles(risks, S, torch.ones(N, N)),
         [torch.Generator().manual_seed(s) for s in range(S)],
     )
+
+
+def stacked_update_s(S: int, B: int, variant: str, repeats: int, **spec_kw) -> float:
+    learner = make_learner(S, variant, **spec_kw)
     batch = random_batch(S, B, torch.Generator().manual_seed(0))
     return time_it(lambda: learner.update(batch), repeats)
+
+
+def best_of(fn, repeats: int, rounds: int = 5) -> float:
+    """Best mean over ``rounds`` rounds of ``repeats`` calls (after a warm-up): the least
+    disturbed estimate, used on both sides of the matmul-limit ratio."""
+    for _ in range(10):
+        fn()
+    best = float("inf")
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / repeats)
+    return best
+
+
+#: The arms of the matmul-limit table: (label, variant, extra LearnerSpec fields).
+LIMIT_ARMS = (
+    ("maddpg", "maddpg", {}),
+    ("cpt", "cpt", {}),
+    ("distributional, 64 quantiles", "distributional", {}),
+    ("distributional, mixture of 8", "distributional", {"distribution": "mixture"}),
+)
+
+
+def _with_adam(learner: CPTMADDPG, **adam_kw) -> CPTMADDPG:
+    spec = learner.spec
+    learner.actor_opt = torch.optim.Adam(learner.actor.parameters(), spec.lr_actor, **adam_kw)
+    learner.critic_opt = torch.optim.Adam(learner.critic.parameters(), spec.lr_critic, **adam_kw)
+    return learner
+
+
+def lever_rows(B: int, repeats: int) -> list[str]:
+    """Levers tried on the cpt update (1 seed), each against today's learner, interleaved."""
+    batch = random_batch(1, B, torch.Generator().manual_seed(0))
+    arms = {
+        "as shipped (fused Adam)": lambda: make_learner(1, "cpt").update,
+        "Adam, for-loop (torch's CPU default)": lambda: (
+            _with_adam(make_learner(1, "cpt"), foreach=False).update
+        ),
+        "Adam, foreach": lambda: _with_adam(make_learner(1, "cpt"), foreach=True).update,
+        "torch.compile(update), inductor": lambda: torch.compile(make_learner(1, "cpt").update),
+    }
+    times: dict[str, list[float]] = {k: [] for k in arms}
+    first_call: dict[str, float] = {}
+    updates = {}
+    for name, build in arms.items():
+        updates[name] = build()
+        t0 = time.perf_counter()
+        updates[name](batch)
+        first_call[name] = time.perf_counter() - t0
+    for _ in range(3):  # interleaved rounds: the machine's drift hits every arm alike
+        for name, fn in updates.items():
+            times[name].append(best_of(lambda fn=fn: fn(batch), repeats, rounds=2))
+    base = min(times["as shipped (fused Adam)"])
+    rows = []
+    for name in arms:
+        t = min(times[name])
+        rows.append(
+            f"| {name} | {torch.get_num_threads()} | {t * 1e3:.2f} | {t / base:.2f} | "
+            f"{first_call[name]:.1f} |"
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
+def matmul_limit_rows(B: int, repeats: int) -> list[str]:
+    """Per arm: the update's time, its matmuls' time alone, their ratio, op count and GFLOP/s."""
+    rows = []
+    for label, variant, kw in LIMIT_ARMS:
+        learner = make_learner(1, variant, **kw)
+        batch = random_batch(1, B, torch.Generator().manual_seed(0))
+        for _ in range(5):  # Adam's state exists before recording
+            learner.update(batch)
+        calls, n_ops = record_matmuls(lambda learner=learner, batch=batch: learner.update(batch))
+        update = best_of(lambda learner=learner, batch=batch: learner.update(batch), repeats)
+        gemm = replay_seconds(calls, repeats=4 * repeats)
+        gflop = sum(c.flops for c in calls) / 1e9
+        rows.append(
+            f"| {label} | {torch.get_num_threads()} | {update * 1e3:.2f} | {gemm * 1e3:.2f} | "
+            f"{update / gemm:.2f}x | {len(calls)} / {n_ops} | {gflop:.3f} | "
+            f"{gflop / gemm:.0f} | {'met' if update / gemm <= 1.5 else 'missed'} |"
+        )
+        print(rows[-1], flush=True)
+    return rows
 
 
 def loop_update_s(B: int, repeats: int) -> float:
@@ -157,6 +249,36 @@ def main() -> None:
             f"({'met' if mix / cpt <= 1.5 else 'missed'})"
         )
     lines += ["", "Targets:", "", *[f"- {v}" for v in verdicts]]
+    lines += [
+        "",
+        "## Against the matmul limit (batch 128, 1 seed)",
+        "",
+        "The GEMMs of one update (forward and backward) are recorded from the update itself "
+        "and replayed alone on random inputs of the same layout (`benchmarks/gemm_replay.py`); "
+        "both sides are the best of 5 rounds. Target: update <= 1.5x its matmuls.",
+        "",
+        "| arm | torch threads | update (ms) | matmuls alone (ms) | update / matmuls | "
+        "matmuls / aten ops per update | GFLOP per update | matmul GFLOP/s | target |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for threads in sorted({1, args.threads}):
+        torch.set_num_threads(threads)
+        lines += matmul_limit_rows(128, args.repeats)
+    torch.set_num_threads(1)
+    lines += [
+        "",
+        "## Levers (cpt update, batch 128, 1 seed, 1 torch thread)",
+        "",
+        "Each lever against the learner as shipped (fused Adam), best of 3 interleaved rounds. "
+        "torch.compile breaks the update's graph at "
+        "each backward and optimiser step and at the critic's requires_grad switch, so the "
+        "compiled pieces add guards and calls instead of removing them.",
+        "",
+        "| lever | torch threads | update (ms) | / as shipped | first call (s) |",
+        "|---|---|---|---|---|",
+        *lever_rows(128, args.repeats),
+    ]
+    torch.set_num_threads(args.threads)
     if not args.skip_run:
         torch.set_num_threads(1)
         wall, env_rate, upd_rate = paper_scale_run(args.iterations)

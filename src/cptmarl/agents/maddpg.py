@@ -167,9 +167,7 @@ class CPTMADDPG:
         # fused: one kernel for all of a network's tensors (12% off a CPU update at batch 128,
         # benchmarks/results/learner.md); the same Adam, up to float rounding
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=spec.lr_actor, fused=True)
-        self.critic_opt = torch.optim.Adam(
-            self.critic.parameters(), lr=spec.lr_critic, fused=True
-        )
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=spec.lr_critic, fused=True)
         # Action-slot masks: which padded action entries are real, [N, A].
         self.action_mask = torch.zeros(N, self.A, device=self.device)
         for i, a in enumerate(spec.action_dims):

@@ -1,0 +1,90 @@
+"""The matmul floor of a piece of torch code: record its GEMMs, then time them alone.
+
+:func:`record_matmuls` runs a function once under a dispatch mode that sees every aten op,
+backward included, and keeps the matrix products (``mm``, ``addmm``, ``bmm``, ``baddbmm``) with
+their input shapes and strides. :func:`replay_seconds` times the same products on fresh random
+inputs laid out the same way (a transposed operand stays transposed), with nothing else between
+them. The ratio of the code's time to that is how far it is from its matmul limit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch.utils._python_dispatch import TorchDispatchMode
+
+_aten = torch.ops.aten
+MATMULS = (_aten.mm, _aten.addmm, _aten.bmm, _aten.baddbmm)
+
+
+@dataclass(frozen=True)
+class MatmulCall:
+    op: Any  # an aten overload, e.g. aten.bmm.default
+    inputs: tuple  # (shape, stride, dtype) per tensor argument, the value otherwise
+    kwargs: dict
+
+    @property
+    def flops(self) -> int:
+        """Multiply-adds x 2 of the product (bias additions not counted)."""
+        shapes = [a[0] for a in self.inputs if isinstance(a, tuple) and len(a) == 3]
+        x, w = shapes[-2], shapes[-1]  # the two factors are the last two tensor arguments
+        batch = x[0] if len(x) == 3 else 1
+        return 2 * batch * x[-2] * x[-1] * w[-1]
+
+
+class _Recorder(TorchDispatchMode):
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[MatmulCall] = []
+        self.ops = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        kwargs = kwargs or {}
+        self.ops += 1
+        if func.overloadpacket in MATMULS:
+            spec = tuple(
+                (tuple(a.shape), a.stride(), a.dtype) if isinstance(a, torch.Tensor) else a
+                for a in args
+            )
+            self.calls.append(MatmulCall(func, spec, dict(kwargs)))
+        return func(*args, **kwargs)
+
+
+def record_matmuls(fn: Callable[[], Any]) -> tuple[list[MatmulCall], int]:
+    """Run ``fn`` once; returns its matrix products and the number of aten ops it ran."""
+    rec = _Recorder()
+    with rec:
+        fn()
+    return rec.calls, rec.ops
+
+
+def replay_seconds(calls: list[MatmulCall], repeats: int = 200, rounds: int = 5) -> float:
+    """Seconds one pass over ``calls`` takes on random inputs of the same layout (best round)."""
+    g = torch.Generator().manual_seed(0)
+    prepared = []
+    for c in calls:
+        args = [
+            torch.empty_strided(a[0], a[1], dtype=a[2]).normal_(generator=g)
+            if isinstance(a, tuple) and len(a) == 3
+            else a
+            for a in c.inputs
+        ]
+        prepared.append((c.op, args, c.kwargs))
+
+    def one_pass() -> None:
+        for op, args, kwargs in prepared:
+            op(*args, **kwargs)
+
+    for _ in range(10):
+        one_pass()
+    best = float("inf")
+    for _ in range(rounds):
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            one_pass()
+        best = min(best, (time.perf_counter() - t0) / repeats)
+    return best
