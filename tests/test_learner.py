@@ -20,7 +20,6 @@ from cptmarl.agents.risk import (
 from cptmarl.cli import main
 from cptmarl.cpt import CPTParams, cpt_estimate
 from cptmarl.errors import TrainingError, UserError
-from cptmarl.training import runner
 from cptmarl.training.config import load_config
 from cptmarl.training.runner import Trainer, adaptive_due, train
 
@@ -240,7 +239,9 @@ def test_run_directory_is_not_overwritten(tmp_path):
 
 
 def test_nan_stops_the_run_naming_the_quantity(monkeypatch):
-    real = runner.make_env
+    from cptmarl.training import seed_envs
+
+    real = seed_envs.make_env
 
     def nan_env(*args, **kwargs):
         env = real(*args, **kwargs)
@@ -253,7 +254,7 @@ def test_nan_stops_the_run_naming_the_quantity(monkeypatch):
         env.step = bad_step
         return env
 
-    monkeypatch.setattr(runner, "make_env", nan_env)
+    monkeypatch.setattr(seed_envs, "make_env", nan_env)
     with pytest.raises(TrainingError, match=r"reward/agent_0 became nan at iteration 0"):
         run_rows(tiny())
 

@@ -148,7 +148,7 @@ class SpreadScenario(SeededScenario):
         return out
 
 
-def make_spread(num_envs: int = 1, device: Any = "cpu", seed: int | None = None, **kwargs: Any):
+def make_spread(num_envs: int = 1, device: Any = "cpu", seed: Any = None, **kwargs: Any):
     return VmasTaskEnv(
         SpreadScenario,
         build_config(SpreadConfig, kwargs, "spread"),

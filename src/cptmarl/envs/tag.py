@@ -177,7 +177,7 @@ class TagScenario(SeededScenario):
         return out
 
 
-def make_tag(num_envs: int = 1, device: Any = "cpu", seed: int | None = None, **kwargs: Any):
+def make_tag(num_envs: int = 1, device: Any = "cpu", seed: Any = None, **kwargs: Any):
     return VmasTaskEnv(
         TagScenario, build_config(TagConfig, kwargs, "tag"), num_envs, device, seed, "tag"
     )

@@ -7,10 +7,14 @@ wrapper :class:`VmasTaskEnv` drives the world directly (``scenario.env_make_worl
 ``scenario.env_process_action``, ``world.step``) and adds the batched interface of
 :mod:`cptmarl.envs.base` with same-step auto-reset.
 
-Randomness: the initial positions come from the environment's own CPU ``torch.Generator``. We do
-not use ``vmas.Environment``: its ``seed()`` calls ``torch.manual_seed``/``np.random.seed`` and
-every call swaps torch's global RNG state with one saved on the *class* (shared by every VMAS
-environment in the process). Nothing in ``World.step`` draws random numbers.
+Randomness: the initial positions come from the environment's own CPU ``torch.Generator``s.
+With ``seed`` a list of S seeds, the copies form S equal blocks (seed blocks), block k drawing
+from its own generator seeded ``seed[k]``: block k then replays exactly what a separate env with
+``num_envs / S`` copies and seed ``seed[k]`` would, while all blocks advance in one world step
+(the trainer stacks a run's seeds this way). We do not use ``vmas.Environment``: its ``seed()``
+calls ``torch.manual_seed``/``np.random.seed``, and every call swaps torch's global RNG state
+with one saved on the *class* (shared by every VMAS environment in the process). Nothing in
+``World.step`` draws random numbers.
 
 Actions in [-1, 1]^2 are VMAS continuous actions with ``u_range = 1``; the force applied is
 ``action * accel`` (MPE's "sensitivity"/``accel``), stored as the agent's ``u_multiplier``. Agent
@@ -20,6 +24,7 @@ predators first, then all prey.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +54,7 @@ LANDMARK = (0.55, 0.55, 0.55)
 
 
 class SeededScenario(BaseScenario):
-    """A VMAS scenario whose resets draw from a given CPU ``torch.Generator``.
+    """A VMAS scenario whose resets draw from given CPU ``torch.Generator``s, one per seed block.
 
     ``reset_world_at(env_index)`` accepts ``None`` (all copies), an ``int`` (one copy, as
     ``vmas.Environment.reset_at`` passes) or a ``[num_envs]`` bool mask.
@@ -57,10 +62,16 @@ class SeededScenario(BaseScenario):
 
     config_cls: type = object
 
-    def __init__(self, config: Any = None, generator: torch.Generator | None = None) -> None:
+    def __init__(
+        self,
+        config: Any = None,
+        generator: torch.Generator | Sequence[torch.Generator] | None = None,
+    ) -> None:
         super().__init__()
         self.config = config if config is not None else self.config_cls()
-        self.generator = generator if generator is not None else make_generator(None)[0]
+        if generator is None:
+            generator = make_generator(None)[0]
+        self.generators = [generator] if isinstance(generator, torch.Generator) else generator
         self._cache: tuple[torch.Tensor, dict[str, torch.Tensor]] | None = None
 
     def make_world(self, batch_dim: int, device: torch.device, **kwargs: Any) -> World:
@@ -77,8 +88,15 @@ class SeededScenario(BaseScenario):
         """(entity, half-width of its uniform spawn square) in drawing order."""
         raise NotImplementedError
 
-    def _uniform(self, n: int, half: float) -> torch.Tensor:
-        u = torch.rand((n, self.world.dim_p), generator=self.generator)
+    def _uniform(self, n: int, half: float, block: int | None = None) -> torch.Tensor:
+        """``n`` positions ~ U[-half, half]^2: ``n / blocks`` from each block's generator in
+        block order (``block``: all ``n`` from that block's generator)."""
+        dim = self.world.dim_p
+        if block is not None:
+            u = torch.rand((n, dim), generator=self.generators[block])
+        else:
+            per = n // len(self.generators)
+            u = torch.cat([torch.rand((per, dim), generator=g) for g in self.generators])
         return (u * (2.0 * half) - half).to(self.world.device, non_blocking=True)
 
     def reset_world_at(self, env_index: Any = None) -> None:
@@ -93,9 +111,10 @@ class SeededScenario(BaseScenario):
                     mask = env_index.to(self.world.device).view(-1, 1)
                     entity.state.pos = torch.where(mask, pos, entity.state.pos)
         else:
+            block = int(env_index) // (self.world.batch_dim // len(self.generators))
             for entity, half in self._spawn_ranges():
                 pos = entity.state.pos.clone()
-                pos[int(env_index)] = self._uniform(1, half)[0]
+                pos[int(env_index)] = self._uniform(1, half, block)[0]
                 entity.state.pos = pos
 
     # VMAS calls reward(agent) once per agent after each step: compute all at the first agent.
@@ -141,15 +160,23 @@ class VmasTaskEnv:
         config: Any,
         num_envs: int = 1,
         device: str | torch.device = "cpu",
-        seed: int | None = None,
+        seed: int | Sequence[int] | None = None,
         name: str = "",
     ) -> None:
         self.name = name or scenario_cls.__name__
         self.config = config
         self.num_envs = check_num_envs(num_envs)
         self.device = parse_device(device)
-        self.generator, self.seed = make_generator(seed)
-        self.scenario = scenario_cls(config, self.generator)
+        blocks = [seed] if seed is None or isinstance(seed, int) else list(seed)
+        if not blocks or self.num_envs % len(blocks):
+            raise UserError(
+                f"num_envs {self.num_envs} must split evenly into {len(blocks)} seed blocks"
+            )
+        self.seed_blocks = len(blocks)
+        made = [make_generator(b) for b in blocks]
+        self.generators = [g for g, _ in made]
+        self.seeds = [x for _, x in made]
+        self.scenario = scenario_cls(config, self.generators)
         self.world = self.scenario.env_make_world(self.num_envs, self.device)
         self.agents: list[Agent] = list(self.world.agents)
         self.n_agents = len(self.agents)
@@ -165,10 +192,26 @@ class VmasTaskEnv:
     def _obs(self) -> Obs:
         return [self.scenario.observation(a).to(torch.float32) for a in self.agents]
 
-    def reset(self, seed: int | None = None) -> Obs:
+    @property
+    def generator(self) -> torch.Generator:
+        """The generator of the first (with one seed block: the only) block."""
+        return self.generators[0]
+
+    @property
+    def seed(self) -> int:
+        return self.seeds[0]
+
+    def reset(self, seed: int | Sequence[int] | None = None) -> Obs:
+        """Restart every copy; ``seed``: one seed, or one per seed block (None: go on drawing)."""
         if seed is not None:
-            self.seed = check_seed(seed)
-            self.generator.manual_seed(self.seed)
+            seeds = [seed] if isinstance(seed, int) else list(seed)
+            if len(seeds) != self.seed_blocks:
+                raise UserError(
+                    f"reset needs {self.seed_blocks} seeds (one per block), got {seed!r}"
+                )
+            self.seeds = [check_seed(x) for x in seeds]
+            for g, x in zip(self.generators, self.seeds, strict=True):
+                g.manual_seed(x)
         self.scenario.env_reset_world_at(None)
         self.steps.zero_()
         return self._obs()

@@ -7,11 +7,11 @@ from typing import Any
 
 import torch
 
-from cptmarl.envs import make_env
 from cptmarl.errors import UserError
 from cptmarl.training.config import load_config
 from cptmarl.training.io import atomic_write_csv, atomic_write_json, latest_policy, load_checkpoint
-from cptmarl.training.runner import build, derive_seed, split_actions, stack_obs
+from cptmarl.training.runner import build, derive_seed
+from cptmarl.training.seed_envs import SeedEnvs
 
 _EVAL = 11  # randomness stream of evaluation episodes (apart from training's)
 #: Episodes per seed run side by side as env copies: one batch, so memory bounds it.
@@ -48,40 +48,31 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
         ) from None
     if render_dir is not None and not hasattr(setup.envs[0], "save_png"):
         raise UserError(f"--render: env {config.env!r} cannot draw frames (tag and spread can)")
-    envs = [
-        make_env(config.env, episodes, setup.device, derive_seed(s, _EVAL), **config.env_kwargs)
-        for s in config.seeds
-    ]
+    eval_seeds = [derive_seed(s, _EVAL) for s in config.seeds]
+    envs = SeedEnvs(config.env, episodes, setup.device, eval_seeds, dict(config.env_kwargs))
     names = setup.agent_names
-    obs = stack_obs(
-        [env.reset(seed=derive_seed(s, _EVAL)) for env, s in zip(envs, config.seeds, strict=True)],
-        learner.D,
-    )
-    S, E, N = len(envs), episodes, len(names)
+    obs = envs.reset(eval_seeds)
+    S, E, N = len(config.seeds), episodes, len(names)
     returns = torch.zeros(S, E, N)
     done = torch.zeros(S, E, dtype=torch.bool)
     end_metrics: dict[str, torch.Tensor] = {}
-    max_steps = envs[0].max_steps
-    for _ in range(max_steps):
-        actions = learner.act(obs, 0.0)
-        results = [
-            env.step(a)
-            for env, a in zip(envs, split_actions(actions, envs[0].action_dims), strict=True)
-        ]
+    for _ in range(envs.envs[0].max_steps):
+        step = envs.step(learner.act(obs, 0.0))
         live = (~done).unsqueeze(-1).float()
-        returns += torch.stack([r[1] for r in results]).cpu() * live
-        ended = torch.stack([r[2] | r[3] for r in results]).cpu()
-        for name in results[0][4].get("metrics", {}):
-            m = torch.stack([r[4]["metrics"][name] for r in results]).cpu().float()
+        returns += step.rewards.cpu() * live
+        ended = (step.terminated | step.truncated).cpu()
+        for name, m in step.metrics.items():
+            m = m.cpu()
             end_metrics.setdefault(name, torch.zeros(S, E))
             end_metrics[name] += torch.where(ended & ~done, m, torch.zeros_like(m))
         done |= ended
-        obs = stack_obs([r[0] for r in results], learner.D)
+        obs = step.obs
         if bool(done.all()):
             break
-    if render_dir is not None and hasattr(envs[0], "save_png"):
-        for env, s in zip(envs, config.seeds, strict=True):
-            env.save_png(Path(render_dir) / f"final_seed{s}.png", final=True)
+    if render_dir is not None and hasattr(envs.envs[0], "save_png"):
+        for k, s in enumerate(config.seeds):
+            env, copy = envs.copy_of(k)
+            env.save_png(Path(render_dir) / f"final_seed{s}.png", env_index=copy, final=True)
     summary: dict[str, Any] = {
         "episodes_per_seed": episodes,
         "policy_iteration": policy["iteration"],
@@ -95,11 +86,11 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
     out = run_dir / "eval"
     atomic_write_json(out / "summary.json", summary)
     if config.env == "auction":
-        rows = bid_function_rows(learner, envs[0], config.seeds, names)
+        rows = bid_function_rows(learner, envs.envs[0], config.seeds, names)
         atomic_write_csv(out / "bids.csv", ["seed", "agent", "value", "bid"], rows)
         summary["bids_csv"] = str(out / "bids.csv")
     if config.env == "lottery":
-        rows = lottery_rows(learner, envs[0], config.seeds, setup.risks)
+        rows = lottery_rows(learner, envs.envs[0], config.seeds, setup.risks)
         atomic_write_csv(out / "lottery.csv", list(rows[0]), rows)
         summary["lottery_csv"] = str(out / "lottery.csv")
     return summary

@@ -9,7 +9,8 @@ resumed run reproduces an uninterrupted one exactly (CPU). With the default
 authors' runs (10 envs x 100 steps = 1000 frames).
 
 All seeds of a run train side by side as independent stacked copies: each seed has its own env
-object, replay rows, exploration noise and initial weights, each drawn from its own generator.
+copies, replay rows, exploration noise and initial weights, each drawn from its own generator.
+With tag and spread all seeds' copies are one batched env (:mod:`cptmarl.training.seed_envs`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ from cptmarl.agents.distributional import DistributionalCPTMADDPG
 from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec
 from cptmarl.agents.replay import ReplayBuffer
 from cptmarl.agents.risk import build_profiles
-from cptmarl.envs import make_env
 from cptmarl.errors import TrainingError, UserError
 from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
 from cptmarl.training.config import TrainConfig, dump_config
@@ -37,6 +37,7 @@ from cptmarl.training.io import (
     load_checkpoint,
     save_checkpoint,
 )
+from cptmarl.training.seed_envs import SeedEnvs
 
 CHECKPOINT = "checkpoints/last.pt"
 FINISHED = "finished.json"
@@ -62,7 +63,8 @@ class Setup:
 
     config: TrainConfig
     device: torch.device
-    envs: list[Any]
+    envs: list[Any]  # seed_envs.envs: one env per seed, or one env of seed blocks
+    seed_envs: SeedEnvs
     learner: CPTMADDPG
     agent_names: list[str]
     risks: list[Any]
@@ -72,11 +74,9 @@ def build(config: TrainConfig) -> Setup:
     """Envs (one per seed), risk profiles and the learner, freshly initialised."""
     torch.set_num_threads(config.threads)
     device = resolve_device(config.device)
-    envs = [
-        make_env(config.env, config.num_envs, device, derive_seed(s, _ENV), **config.env_kwargs)
-        for s in config.seeds
-    ]
-    env = envs[0]
+    env_seeds = [derive_seed(s, _ENV) for s in config.seeds]
+    seed_envs = SeedEnvs(config.env, config.num_envs, device, env_seeds, dict(config.env_kwargs))
+    env = seed_envs.envs[0]
     names = list(env.agent_names)
     risks = parse_agents(config.agents, names)
     visibility = parse_visibility(config.visibility, env.n_agents)
@@ -117,27 +117,13 @@ def build(config: TrainConfig) -> Setup:
     init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
     learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG
     learner = learner_cls(spec, profiles, init_gens, device, fixed)
-    return Setup(config, device, envs, learner, names, risks)
+    return Setup(config, device, seed_envs.envs, seed_envs, learner, names, risks)
 
 
 def _generator(seed: int, device: torch.device | str) -> torch.Generator:
     g = torch.Generator(device=device)
     g.manual_seed(seed)
     return g
-
-
-def stack_obs(per_seed: list[list[torch.Tensor]], width: int) -> torch.Tensor:
-    """Per-seed lists of per-agent ``[E, d_i]`` observations -> padded ``[S, N, E, width]``."""
-    rows = []
-    for obs in per_seed:
-        padded = [torch.nn.functional.pad(o, (0, width - o.shape[-1])) for o in obs]
-        rows.append(torch.stack(padded))
-    return torch.stack(rows)
-
-
-def split_actions(actions: torch.Tensor, action_dims: list[int]) -> list[list[torch.Tensor]]:
-    """``[S, N, E, A]`` -> per seed, per agent ``[E, a_i]``."""
-    return [[a[i, :, :d] for i, d in enumerate(action_dims)] for a in actions]
 
 
 def sigma_at(config: TrainConfig, iteration: int) -> float:
@@ -243,13 +229,8 @@ class Trainer:
         cfg, s = self.config, self.setup
         learner, dev = s.learner, s.device
         S, N, E = self.S, self.N, self.E
-        obs = stack_obs(
-            [
-                env.reset(seed=derive_seed(x, _ENV, it))
-                for env, x in zip(s.envs, cfg.seeds, strict=True)
-            ],
-            learner.D,
-        )
+        envs = s.seed_envs
+        obs = envs.reset([derive_seed(x, _ENV, it) for x in cfg.seeds])
         episode_id = self.episodes_started + torch.arange(E, device=dev).expand(S, E).clone()
         self.episodes_started += E
         disc_return = torch.zeros(S, E, N, device=dev)
@@ -262,17 +243,10 @@ class Trainer:
         metric_end: dict[str, torch.Tensor] = {}
         for _ in range(cfg.steps_per_iteration):
             actions = learner.act(obs, sigma, self.noise_gens)  # [S, N, E, A]
-            results = [
-                env.step(a)
-                for env, a in zip(
-                    s.envs, split_actions(actions, s.envs[0].action_dims), strict=True
-                )
-            ]
-            next_obs = stack_obs([r[0] for r in results], learner.D)
-            final_obs = stack_obs([r[4]["final_obs"] for r in results], learner.D)
-            rewards = torch.stack([r[1] for r in results]).to(torch.float32)  # [S, E, N]
-            terminated = torch.stack([r[2] for r in results])  # [S, E]
-            ended = terminated | torch.stack([r[3] for r in results])
+            step = envs.step(actions)
+            next_obs, final_obs, rewards = step.obs, step.final_obs, step.rewards
+            terminated = step.terminated  # [S, E]
+            ended = terminated | step.truncated
             disc_return += discount * rewards
             undisc_return += rewards
             discount *= cfg.gamma
@@ -290,8 +264,7 @@ class Trainer:
             ep_sum += (undisc_return * endf.unsqueeze(-1)).sum(1)
             ep_sq += (undisc_return.pow(2) * endf.unsqueeze(-1)).sum(1)
             ep_count += endf.sum(1)
-            for name in results[0][4].get("metrics", {}):
-                m = torch.stack([r[4]["metrics"][name] for r in results]).to(torch.float32)
+            for name, m in step.metrics.items():  # [S, E]
                 metric_sum[name] = metric_sum.get(name, 0.0) + m.sum(1)
                 metric_end[name] = metric_end.get(name, 0.0) + (m * endf).sum(1)
             # Start new episodes where one ended (the env has already reset those copies).
