@@ -29,6 +29,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/cpt_estimate.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/envs.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/rollout.py
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
