@@ -79,12 +79,18 @@ def replay_seconds(calls: list[MatmulCall], repeats: int = 200, rounds: int = 5)
         for op, args, kwargs in prepared:
             op(*args, **kwargs)
 
+    return best_of(one_pass, repeats, rounds)
+
+
+def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:
+    """Best mean seconds per call over ``rounds`` rounds of ``repeats`` calls (after a warm-up):
+    the least disturbed estimate, used on both sides of a ratio."""
     for _ in range(10):
-        one_pass()
+        fn()
     best = float("inf")
     for _ in range(rounds):
         t0 = time.perf_counter()
         for _ in range(repeats):
-            one_pass()
+            fn()
         best = min(best, (time.perf_counter() - t0) / repeats)
     return best

@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import record_matmuls, replay_seconds  # noqa: E402
+from gemm_replay import best_of, record_matmuls, replay_seconds  # noqa: E402
 from loop_maddpg import LoopMADDPG  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
@@ -75,20 +75,6 @@ def stacked_update_s(S: int, B: int, variant: str, repeats: int, **spec_kw) -> f
     learner = make_learner(S, variant, **spec_kw)
     batch = random_batch(S, B, torch.Generator().manual_seed(0))
     return time_it(lambda: learner.update(batch), repeats)
-
-
-def best_of(fn, repeats: int, rounds: int = 5) -> float:
-    """Best mean over ``rounds`` rounds of ``repeats`` calls (after a warm-up): the least
-    disturbed estimate, used on both sides of the matmul-limit ratio."""
-    for _ in range(10):
-        fn()
-    best = float("inf")
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / repeats)
-    return best
 
 
 #: The arms of the matmul-limit table: (label, variant, extra LearnerSpec fields).
