@@ -42,7 +42,12 @@ bench-peers: $(STAMP)
 	{ echo '# cptmarl vs peers'; echo; echo 'Command: `make bench-peers` (THREADS="1 2" $(PEERS))'; \
 	  echo "Machine: $$(nproc) cores, $$(date -u +%Y-%m-%d)"; echo; \
 	  THREADS="1 2" CPT_PY=$(CURDIR)/$(BIN)/python bash $(PEERS) 2>/dev/null | grep -v '^round'; } \
-	  > benchmarks/results/peers.md.tmp && mv benchmarks/results/peers.md.tmp benchmarks/results/peers.md
+	  > benchmarks/results/peers.md.tmp
+	$(BIN)/python benchmarks/peers_one_thread.py < benchmarks/results/peers.md.tmp \
+	  > benchmarks/results/peers.one-thread.tmp
+	cat benchmarks/results/peers.one-thread.tmp >> benchmarks/results/peers.md.tmp
+	rm benchmarks/results/peers.one-thread.tmp
+	mv benchmarks/results/peers.md.tmp benchmarks/results/peers.md
 	cat benchmarks/results/peers.md
 
 clean:
