@@ -104,9 +104,12 @@ class SeedEnvs:
             name: self._by_seed([r[4]["metrics"][name] for r in results]).to(torch.float32)
             for name in results[0][4].get("metrics", {})
         }
+        obs = self._stacked([r[0] for r in results])
+        # Without an episode end the envs hand back the same observations twice: stack them once.
+        same = all(r[4]["final_obs"] is r[0] for r in results)
         return SeedStep(
-            self._stacked([r[0] for r in results]),
-            self._stacked([r[4]["final_obs"] for r in results]),
+            obs,
+            obs if same else self._stacked([r[4]["final_obs"] for r in results]),
             self._by_seed([r[1] for r in results]).to(torch.float32),
             self._by_seed([r[2] for r in results]),
             self._by_seed([r[3] for r in results]),
