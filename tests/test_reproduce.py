@@ -387,3 +387,18 @@ def test_progress_lines_say_each_runs_time_and_an_eta(tmp_path):
 def test_jobs_default_to_the_cores(monkeypatch):
     monkeypatch.setattr(rp.os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
     assert rp.available_cores() == 3
+
+
+def test_eta_prices_the_work_left_not_the_number_of_runs():
+    """A short run finishing first must not make a long one look short."""
+
+    def task(name, iterations):
+        mapping = {"env": "auction", "iterations": iterations, "seeds": [0]}
+        return rp._Task(name, Path(name), mapping, False, False, 1, None)
+
+    short, long = task("short", 10), task("long", 90)
+    assert rp.run_work(long.mapping) == pytest.approx(9 * rp.run_work(short.mapping))
+    lines = []
+    progress = rp.Progress([short, long], 1, lines.append)
+    progress.finished(short, rp.RunRecord("short", Path("short"), "trained", train_s=60.0))
+    assert lines[-1] == "[1/2] done short (60 s); about 9.0 min to go"  # 9 x the work, 1 job

@@ -209,18 +209,33 @@ def _run_task(task: _Task, train_fn, evaluate_fn, make_config) -> RunRecord:
     return rec
 
 
+def run_work(mapping: dict) -> float:
+    """A run's rough cost in arbitrary units, for the ETA: per seed and iteration, the rows its
+    updates push through the networks (times the squared hidden width, relative to 128) plus
+    its env steps. Only ratios between runs matter."""
+    try:
+        c = _default_make_config(mapping)
+    except UserError:
+        return 1.0
+    width = (c.hidden[0] / 128) ** 2 if c.hidden else 1.0
+    per_iteration = c.updates_per_iteration * c.batch_size * width
+    per_iteration += c.num_envs * c.steps_per_iteration
+    return float(c.iterations * len(c.seeds) * per_iteration)
+
+
 class Progress:
     """One line per finished run: its time and a rough ETA for the rest.
 
-    The ETA assumes the remaining runs to train take as long as the finished ones did on
-    average, ``jobs`` at a time; kept (already finished) runs cost nothing.
+    The ETA prices the work left (:func:`run_work`) at the seconds per unit of work the finished
+    runs took, ``jobs`` runs at a time; kept (already finished) runs cost nothing.
     """
 
     def __init__(self, tasks: list[_Task], jobs: int, log: Callable[[str], None]) -> None:
         self.n, self.jobs, self.log = len(tasks), max(1, jobs), log
         self.to_train = sum(not t.finished for t in tasks)
+        self.work_left = sum(run_work(t.mapping) for t in tasks if not t.finished)
         self.done = self.trained = 0
-        self.train_s = 0.0
+        self.train_s = self.work_done = 0.0
 
     def finished(self, task: _Task, rec: RunRecord) -> None:
         self.done += 1
@@ -228,11 +243,15 @@ class Progress:
         if not task.finished:
             self.trained += 1
             self.train_s += seconds
+            work = run_work(task.mapping)
+            self.work_done += work
+            self.work_left -= work
         left = self.to_train - self.trained
         eta = ""
-        if left and self.trained:
-            waves = math.ceil(left / self.jobs)
-            eta = f"; about {_minutes(waves * self.train_s / self.trained)} to go"
+        if left and self.trained and self.work_done > 0:
+            rate = self.train_s / self.work_done  # seconds per unit of work
+            parallel = min(self.jobs, left)
+            eta = f"; about {_minutes(max(0.0, self.work_left) * rate / parallel)} to go"
         took = "kept" if task.finished else f"{_minutes(seconds)}"
         self.log(f"[{self.done}/{self.n}] done {task.preset} ({took}){eta}")
 
