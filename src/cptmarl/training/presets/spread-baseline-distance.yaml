@@ -1,10 +1,10 @@
 # cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
 name: spread-baseline-distance
-description: Simple Spread (3 agents, 3 landmarks), risk-neutral MADDPG baseline (Figures 2, 7); trained
-  on the distance reward.
+description: Simple Spread (3 agents, 3 landmarks), risk-neutral MADDPG baseline (Figure 2); trained on
+  the distance reward.
 paper_ref:
   table1_row: Simple Spread / Baseline
-  figure: Figures 2 and 7
+  figure: Figure 2
   source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
   provenance: {cpt_params: 'paper: Table 1 row is N/A (risk-neutral)', setup: 'our choice: cover (indicator)

@@ -1,10 +1,10 @@
 # cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
 name: spread-extreme-distance
-description: Simple Spread, extreme CPT (risk-averse) for all agents (Figures 2, 7); trained on the distance
+description: Simple Spread, extreme CPT (risk-averse) for all agents (Figure 2); trained on the distance
   reward.
 paper_ref:
   table1_row: Simple Spread / Extreme CPT (risk-averse)
-  figure: Figures 2 and 7
+  figure: Figure 2
   source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
   provenance: {cpt_params: paper, setup: 'our choice: all three agents carry the row''s parameters; 100

@@ -1,10 +1,10 @@
 # cptmarl preset (data). Keys name/description/paper_ref are metadata; the rest is a training config.
 name: spread-pair-baseline-distance
-description: Simple Spread with 2 agents / 2 landmarks, risk-neutral baseline for the observability and
-  dynamic experiments (Figures 3, 4); trained on the distance reward.
+description: Simple Spread with 2 agents / 2 landmarks, risk-neutral baseline for the observability
+  experiment (Figure 3); trained on the distance reward.
 paper_ref:
   table1_row: '(none: reference for the two-agent rows)'
-  figure: Figures 3 and 4
+  figure: Figure 3
   source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
   provenance: {cpt_params: 'our choice: not a Table 1 row', setup: 'our choice: Table 1 gives two agents
