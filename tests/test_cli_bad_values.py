@@ -17,6 +17,7 @@ import pytest
 import torch
 
 from cptmarl.cli import COMMAND_MODULES, build_parser, main
+from cptmarl.commands.arguments import whole_number
 
 HUGE = "100000000000000000000"
 NO_CUDA = [] if torch.cuda.is_available() else ["cuda"]  # asking for a device that is not there
@@ -109,7 +110,7 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
 }
 
 GENERIC = {
-    int: ["abc", "1.5", "-3", "1e3x"],
+    int: ["abc", "1.5", "-3", "1e3x", "1e999", "-2e0"],
     float: ["abc", "nan", "inf", "-inf", "1e999"],
 }
 
@@ -119,6 +120,8 @@ def _flag_name(action: argparse.Action) -> str:
 
 
 def _is_number_type(action: argparse.Action):
+    if action.type is whole_number:  # integers, also written as 3e2
+        return int
     if action.type in GENERIC:
         return action.type
     if getattr(action.type, "__name__", "") in ("_number", "_finite"):  # cpt value's numbers
@@ -208,3 +211,16 @@ def test_bad_value_is_one_line_and_non_zero(path, flag, value, trained_run, tmp_
     text = (out.out + out.err).strip()
     assert code not in (0, None), f"accepted: {argv}\n{text}"
     assert "Traceback" not in text and len(text.splitlines()) == 1, f"{argv}\n{text}"
+
+
+def test_whole_numbers_are_read_as_people_write_them():
+    assert [whole_number(t) for t in ("300", "3e2", "1_000", "-1e3", "2.0")] == [
+        300,
+        300,
+        1000,
+        -1000,
+        2,
+    ]
+    for text in ("1.5", "abc", "inf", "nan", "1e999"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            whole_number(text)

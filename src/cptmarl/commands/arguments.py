@@ -3,7 +3,27 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
+
+
+def whole_number(text: str) -> int:
+    """An integer written as people write it: ``300``, ``3e2``, ``1_000`` (``1.5`` is refused).
+
+    The range is checked where the value is used, so ``-1e3`` reaches that check and gets its
+    message (e.g. "num_envs must be an integer >= 1").
+    """
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value) or value != int(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    return int(value)
 
 
 def directory_path(text: str) -> Path:

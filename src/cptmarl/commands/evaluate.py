@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from cptmarl.commands.arguments import whole_number
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
@@ -15,7 +17,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "function of every agent (RUN_DIR/eval/bids.csv).",
     )
     p.add_argument("run_dir", type=Path)
-    p.add_argument("--episodes", type=int, default=10, help="episodes per seed")
+    p.add_argument("--episodes", type=whole_number, default=10, help="episodes per seed")
     p.add_argument(
         "--render",
         type=Path,

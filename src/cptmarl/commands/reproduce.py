@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from cptmarl.commands.arguments import directory_path
+from cptmarl.commands.arguments import directory_path, whole_number
 
 
 def register(subparsers) -> None:
@@ -27,7 +27,7 @@ def register(subparsers) -> None:
     )
     parser.add_argument(
         "--seeds",
-        type=int,
+        type=whole_number,
         default=None,
         help="seeds per variant (default: paper 5, quick 3, tiny 2)",
     )
@@ -35,7 +35,7 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, type=directory_path, help="output directory")
     parser.add_argument(
         "--jobs",
-        type=int,
+        type=whole_number,
         default=None,
         help="runs trained at once, each in its own process with one torch thread (default: "
         "the machine's cores); with --backend ray: at most this many trials at once (default: "

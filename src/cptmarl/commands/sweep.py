@@ -7,7 +7,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from cptmarl.commands.arguments import directory_path
+from cptmarl.commands.arguments import directory_path, whole_number
 
 
 def register(subparsers) -> None:
@@ -31,17 +31,23 @@ def register(subparsers) -> None:
         help="join this Ray cluster (HOST:PORT from `ray start --head`); default: local Ray",
     )
     p.add_argument(
-        "--max-concurrent", type=int, default=None, help="at most K trials at once (default: CPUs)"
+        "--max-concurrent",
+        type=whole_number,
+        default=None,
+        help="at most K trials at once (default: CPUs)",
     )
     p.add_argument(
-        "--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all cores)"
+        "--num-cpus",
+        type=whole_number,
+        default=None,
+        help="CPUs of the local Ray (default: all cores)",
     )
     p.add_argument(
-        "--seeds", type=int, nargs="+", default=None, help="seeds of every trial (stacked)"
+        "--seeds", type=whole_number, nargs="+", default=None, help="seeds of every trial (stacked)"
     )
     p.add_argument(
         "--retries",
-        type=int,
+        type=whole_number,
         default=None,
         help="reruns of a failing trial before it is reported (default: the file's, else 1)",
     )

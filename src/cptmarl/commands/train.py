@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from cptmarl.commands.arguments import directory_path
+from cptmarl.commands.arguments import directory_path, whole_number
 
 # the learner's variants, without importing torch for `cptmarl --help`
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
@@ -42,14 +42,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--variant", choices=VARIANTS, default=None)
     p.add_argument("--config", default=None, help="YAML config file or preset name")
-    p.add_argument("--seeds", type=int, nargs="+", default=None, help="seeds, trained stacked")
-    p.add_argument("--iterations", type=int, default=None)
+    p.add_argument(
+        "--seeds", type=whole_number, nargs="+", default=None, help="seeds, trained stacked"
+    )
+    p.add_argument("--iterations", type=whole_number, default=None)
     p.add_argument("--device", default=None, help="cpu (default) or cuda[:N]")
-    p.add_argument("--num-envs", type=int, default=None)
-    p.add_argument("--batch-size", type=int, default=None)
-    p.add_argument("--updates", type=int, default=None, help="updates per iteration")
+    p.add_argument("--num-envs", type=whole_number, default=None)
+    p.add_argument("--batch-size", type=whole_number, default=None)
+    p.add_argument("--updates", type=whole_number, default=None, help="updates per iteration")
     p.add_argument("--nu", type=float, default=None, help="CPT actor scaling exponent")
-    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads")
+    p.add_argument("--threads", type=whole_number, default=None, help="torch intra-op threads")
     p.add_argument(
         "--agents",
         default=None,
