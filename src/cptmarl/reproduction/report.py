@@ -29,8 +29,8 @@ Block = tuple  # ("h", level, text[, anchor]) | ("p", text) | ("ul", [items])
 #               | ("table", header, rows) | ("img", path, caption) | ("pre", text)
 #               | ("summary", [SummaryRow])
 
-#: Verdict -> (mark for Markdown, background colour for HTML). Colour-blind-safe pairs; the
-#: word is always printed beside the colour.
+#: Verdict -> (mark for Markdown, background colour for HTML). The verdict's word is always in
+#: the cell too, so colour is never the only cue (red and green alone fail colour-blind readers).
 VERDICT_STYLE: dict[str, tuple[str, str]] = {
     stats.REPRODUCED: ("✅", "#1a9850"),
     stats.NOT_REPRODUCED: ("❌", "#d73027"),

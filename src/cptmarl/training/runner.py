@@ -71,7 +71,7 @@ class Setup:
 
 
 def build(config: TrainConfig) -> Setup:
-    """Envs (one per seed), risk profiles and the learner, freshly initialised."""
+    """Every seed's env copies, risk profiles and the learner, freshly initialised."""
     torch.set_num_threads(config.threads)
     device = resolve_device(config.device)
     env_seeds = [derive_seed(s, _ENV) for s in config.seeds]
