@@ -89,7 +89,12 @@ def build_blocks(rep) -> list[Block]:
 
     b: list[Block] = []
     b.append(("h", 1, "cptmarl reproduction report"))
-    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {rep.seeds} seeds."))
+    short = (
+        " — far below the paper's budget: these verdicts describe short runs"
+        if rep.profile != "paper"
+        else ""
+    )
+    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {rep.seeds} seeds{short}."))
     b.append(("summary", summary_rows(rep)))
     counts: dict[str, int] = {}
     for r in rep.findings:
