@@ -164,8 +164,9 @@ class CPTMADDPG:
         self.target_critic.load_state_dict(self.critic.state_dict())
         for p in (*self.target_actor.parameters(), *self.target_critic.parameters()):
             p.requires_grad_(False)
-        # fused: one kernel for all of a network's tensors (12% off a CPU update at batch 128,
-        # benchmarks/results/learner.md); the same Adam, up to float rounding
+        # fused: one kernel per network's step (205 aten ops per maddpg update instead of 309);
+        # on this 2-core CPU its time is within noise of the for-loop Adam (-7% to +12% over
+        # three runs, benchmarks/results/learner.md); the same Adam, up to float rounding
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=spec.lr_actor, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=spec.lr_critic, fused=True)
         # Action-slot masks: which padded action entries are real, [N, A].
