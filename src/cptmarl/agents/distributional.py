@@ -28,11 +28,9 @@ Shapes: ``S`` seeds, ``N`` agents, ``B`` batch rows, ``M`` atoms.
 
 from __future__ import annotations
 
-import functools
-
 import torch
 
-from cptmarl.agents.maddpg import CPTMADDPG, frozen
+from cptmarl.agents.maddpg import CPTMADDPG
 from cptmarl.agents.replay import Batch
 from cptmarl.cpt import CPTParams, cpt_estimate, cpt_value_batched
 from cptmarl.cpt.params import NUMERIC_FIELDS
@@ -215,10 +213,10 @@ class DistributionalCPTMADDPG(CPTMADDPG):
     def _network_agents(self) -> list[int]:
         return [i for i in range(self.N) if i not in self.fixed]
 
-    @functools.cached_property
-    def _taus(self) -> torch.Tensor:
-        """The critics' quantile levels ``[M]`` (built once, not in every update)."""
-        return quantile_levels(self.spec.n_quantiles, self.device)
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # the critics' quantile levels [M], built once, not in every update
+        self._taus = quantile_levels(self.spec.n_quantiles, self.device)
 
     def _critic_shape(self) -> tuple[int, int]:
         spec = self.spec
@@ -272,9 +270,10 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         inp = torch.cat([x.unsqueeze(1).expand(-1, a_joint.shape[1], -1, -1), a_joint], dim=-1)
         return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
 
-    def update(self, batch: Batch, train_actor: bool = True) -> dict[str, torch.Tensor]:
+    def _update(self, batch: Batch, train_actor: bool, adam: dict | None) -> dict:
         """One critic step (quantile-Huber, CRPS or unit-mass), one actor step (unless
-        ``train_actor`` is False) and a Polyak update for every network.
+        ``train_actor`` is False) and a Polyak update for every network (see
+        :meth:`CPTMADDPG.update`, eager or compiled, and :meth:`CPTMADDPG._step`).
 
         Returns device tensors: ``critic_loss``, ``actor_loss`` (minus the CPT value or mean of
         the predicted distribution at the actor's action), ``phi`` (the same CPT value, for
@@ -291,33 +290,41 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             rewards = self._learners(batch.rewards.transpose(1, 2)).unsqueeze(-1)  # [S, L, B, 1]
             not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
             target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
-        z, logits = self._dist(self.critic, obs, actions, actions)
-        if logits is None:
-            critic_loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)  # [S, L]
-            self._optimise(self.critic_opt, self.critic, critic_loss)
-        else:
-            q_next = logits_next.softmax(-1)
+            q_next = None if logits_next is None else logits_next.softmax(-1)
+
+        def critic_objective(critic):
+            z, logits = self._dist(critic, obs, actions, actions)
+            if logits is None:
+                loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)  # [S, L]
+                return loss, loss
             if spec.mixture_loss == "unit_mass":
                 step = mixture_unit_mass_surrogate(z, logits, target, q_next).mean(-1)
-                self._optimise(self.critic_opt, self.critic, step)
                 with torch.no_grad():  # what is logged: the CRPS itself
-                    critic_loss = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
-            else:
-                critic_loss = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
-                self._optimise(self.critic_opt, self.critic, critic_loss)
+                    crps = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
+                return step, crps
+            loss = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
+            return loss, loss
 
-        pre = self.actor.pre_activation(self._learners(obs).reshape(self.G, -1, self.D))
-        mu = self._policy(self.actor, obs, pre)
-        with frozen(self.critic):
-            z_pi, logits_pi = self._dist(self.critic, obs, mu, actions)
+        critic_loss = self._step(self.critic, self.critic_opt, critic_objective, adam, "critic")
         is_cpt = self._learners(self.profiles.is_cpt)
-        if logits_pi is None:
-            value = atoms_value(z_pi, self._learner_params(), is_cpt)
-        else:
-            value = mixture_value(z_pi, logits_pi.softmax(-1), self._learner_params(), is_cpt)
-        actor_loss = -value.mean(-1) + self._saturation(pre)  # [S, L]
-        if train_actor:  # False during the critic's warm-up: the loss is logged, not used
-            self._optimise(self.actor_opt, self.actor, actor_loss)
+        params = self._learner_params()
+
+        def actor_objective(actor):
+            pre = actor.pre_activation(self._learners(obs).reshape(self.G, -1, self.D))
+            mu = self._policy(actor, obs, pre)
+            # gradients are taken for the actor's weights only (see _step), not the critic's
+            z_pi, logits_pi = self._dist(self.critic, obs, mu, actions)
+            if logits_pi is None:
+                value = atoms_value(z_pi, params, is_cpt)
+            else:
+                value = mixture_value(z_pi, logits_pi.softmax(-1), params, is_cpt)
+            loss = -value.mean(-1) + self._saturation(pre)  # [S, L]
+            return loss, (loss, value)
+
+        # train_actor False: the critic's warm-up, the loss is logged, not used
+        actor_loss, value = self._step(
+            self.actor, self.actor_opt, actor_objective, adam, "actor", train_actor
+        )
         self._track_targets()
         value = self._per_agent(value.detach().mean(-1))
         return {

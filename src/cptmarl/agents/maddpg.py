@@ -21,14 +21,15 @@ masked out, so they never change. The fifth variant, ``distributional``, lives i
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+import functools
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import torch
 
 from cptmarl.agents.adaptive import AdaptiveParams
-from cptmarl.agents.networks import StackedMLP, groupwise_clip_grad_norm_, polyak_update
+from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_state
+from cptmarl.agents.networks import StackedMLP, groupwise_clip_, polyak_update
 from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
 
@@ -70,23 +71,12 @@ class LearnerSpec:
     mixture_loss: str = "crps"
     #: actors: penalise |pre-tanh output| beyond this (None: off), see TrainConfig
     preact_limit: float | None = None
+    #: run each update as one torch.compile'd graph (see CPTMADDPG.update)
+    compile: bool = False
 
     @property
     def n_agents(self) -> int:
         return len(self.obs_dims)
-
-
-@contextmanager
-def frozen(net: StackedMLP) -> Iterator[None]:
-    """Inside the block ``net``'s weights take no gradient (inputs still do)."""
-    params = list(net.parameters())
-    for p in params:
-        p.requires_grad_(False)
-    try:
-        yield
-    finally:
-        for p in params:
-            p.requires_grad_(True)
 
 
 def _joint_index(dims: Sequence[int], padded: int, device) -> torch.Tensor | None:
@@ -276,7 +266,31 @@ class CPTMADDPG:
 
         Returns device tensors (no host sync): ``critic_loss``, ``actor_loss``, ``phi``,
         ``scale`` (all ``[S, N]``) and ``clipped`` (scalar count).
+
+        With ``spec.compile`` the same steps run as one ``torch.compile``d graph (gradients by
+        ``torch.func``, Adam as tensor arithmetic on the optimisers' state); the first call
+        compiles it (seconds), and results agree with the eager path up to float rounding.
         """
+        if not self.spec.compile:
+            return self._update(batch, train_actor, None)
+        for opt in (self.actor_opt, self.critic_opt):
+            init_adam_state(opt)
+        adam = {"actor": adam_state(self.actor_opt), "critic": adam_state(self.critic_opt)}
+        return self._compiled_update(batch, train_actor, adam)
+
+    @functools.cached_property
+    def _compiled_update(self):
+        return torch.compile(self._no_grad_update, fullgraph=True, dynamic=False)
+
+    def _no_grad_update(self, batch: Batch, train_actor: bool, adam: dict) -> dict:
+        # torch.func.grad inside ignores the outer no_grad; without it AOTAutograd would also
+        # build a backward of the whole update with respect to the parameters
+        with torch.no_grad():
+            return self._update(batch, train_actor, adam)
+
+    def _update(self, batch: Batch, train_actor: bool, adam: dict | None) -> dict:
+        """:meth:`update`'s steps; ``adam``: the optimisers' state tensors for the functional
+        path (see :meth:`_step`), None for the eager one."""
         spec, S, N, G = self.spec, self.S, self.N, self.G
         B = batch.obs.shape[1]
         obs_g = batch.obs.transpose(1, 2).reshape(G, B, self.D)
@@ -291,9 +305,14 @@ class CPTMADDPG:
                 target = cpt_target(rewards, q_next, not_done, spec.gamma, self.profiles, params)
             else:
                 target = rewards + spec.gamma * not_done * q_next
-        q = self._critic_values(self.critic, x, self._joint(batch.actions, self.act_index))
-        critic_loss = self._masked((q - target).pow(2).mean(-1))  # [S, N]
-        self._optimise(self.critic_opt, self.critic, critic_loss)
+        a_joint = self._joint(batch.actions, self.act_index)
+
+        def critic_objective(critic):
+            q = self._critic_values(critic, x, a_joint)
+            loss = self._masked((q - target).pow(2).mean(-1))  # [S, N]
+            return loss, loss
+
+        critic_loss = self._step(self.critic, self.critic_opt, critic_objective, adam, "critic")
 
         # Actor: agent i's own action replaced by mu_i(o_i), the others' taken from the batch.
         if spec.variant == "maddpg":
@@ -308,14 +327,20 @@ class CPTMADDPG:
                     spec.min_terminal,
                 )
         scale, clipped = actor_scale(phi, spec.nu, spec.exp_clip)
-        pre = self.actor.pre_activation(obs_g)
-        mu = torch.tanh(pre).view(S, N, B, self.A).transpose(1, 2) * self.action_mask
-        mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
-        with frozen(self.critic):  # no critic weight gradients from the actor loss
+
+        def actor_objective(actor):
+            pre = actor.pre_activation(obs_g)
+            mu = torch.tanh(pre).view(S, N, B, self.A).transpose(1, 2) * self.action_mask
+            mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
+            # gradients are taken for the actor's weights only (see _step), not the critic's
             q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
-        actor_loss = self._masked(-(scale * q_pi.mean(-1)) + self._saturation(pre))  # [S, N]
-        if train_actor:  # False during the critic's warm-up: the loss is logged, not used
-            self._optimise(self.actor_opt, self.actor, actor_loss)
+            loss = self._masked(-(scale * q_pi.mean(-1)) + self._saturation(pre))  # [S, N]
+            return loss, loss
+
+        # train_actor False: the critic's warm-up, the loss is logged, not used
+        actor_loss = self._step(
+            self.actor, self.actor_opt, actor_objective, adam, "actor", train_actor
+        )
         self._track_targets()
         return {
             "critic_loss": critic_loss.detach(),
@@ -324,6 +349,45 @@ class CPTMADDPG:
             "scale": scale,
             "clipped": clipped,
         }
+
+    def _step(self, net, opt, objective, adam: dict | None, name: str, step: bool = True):
+        """One step of ``opt`` on ``net``: ``objective(net) -> (losses, aux)`` with per-network
+        losses (``[S, N]`` or ``[S, L]``, their sum is minimised); returns ``aux`` (for logging:
+        callers detach it).
+
+        Eager (``adam`` None): autograd for ``net``'s weights alone, then ``opt.step()``.
+        Functional (``adam[name]``: the state tensors of ``opt``, :func:`adam_state`):
+        ``torch.func`` gradients with respect to detached copies of the weights, then
+        :func:`adam_step_` in place, so that ``torch.compile`` sees one graph.
+        """
+        if not step:
+            with torch.no_grad():
+                return objective(net)[1]
+        if adam is None:
+            loss, aux = objective(net)
+            self._optimise(opt, net, loss)
+            return aux
+        params, exp_avgs, exp_avg_sqs, steps = adam[name]
+
+        def total(tensors):
+            loss, aux = objective(net.with_tensors(tensors))
+            return loss.sum(), aux
+
+        grads, aux = torch.func.grad(total, has_aux=True)([p.detach() for p in params])
+        if self.spec.grad_clip is not None:
+            groupwise_clip_(grads, self.spec.grad_clip)
+        group = opt.param_groups[0]
+        adam_step_(
+            params,
+            grads,
+            exp_avgs,
+            exp_avg_sqs,
+            steps,
+            lr=group["lr"],
+            betas=group["betas"],
+            eps=group["eps"],
+        )
+        return aux
 
     def _saturation(self, pre: torch.Tensor) -> torch.Tensor:
         """Penalty ``mean relu(|pre| - preact_limit)^2`` per network, ``[S, -1]`` (0 when off).
@@ -338,11 +402,17 @@ class CPTMADDPG:
         return (pre.abs() - limit).relu().square().mean((-2, -1)).view(self.S, -1)
 
     def _optimise(self, opt: torch.optim.Optimizer, net: StackedMLP, loss: torch.Tensor) -> None:
-        """One step of ``opt`` on the sum of the per-network losses ``loss`` ``[S, N]``."""
-        opt.zero_grad(set_to_none=True)
-        loss.sum().backward()
+        """One step of ``opt`` on the sum of the per-network losses ``loss`` ``[S, N]``.
+
+        Gradients are taken for ``net``'s weights alone: other networks the loss passes
+        through (the critic in an actor loss) get none, and autograd skips their weight terms.
+        """
+        params = net.tensors()
+        grads = torch.autograd.grad(loss.sum(), params)
         if self.spec.grad_clip is not None:
-            groupwise_clip_grad_norm_(net, self.spec.grad_clip)
+            groupwise_clip_(grads, self.spec.grad_clip)
+        for p, g in zip(params, grads, strict=True):
+            p.grad = g
         opt.step()
 
     def _track_targets(self) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import torch
 from torch import nn
@@ -69,12 +70,46 @@ class StackedMLP(nn.Module):
 
     def pre_activation(self, x: torch.Tensor) -> torch.Tensor:
         """The last layer's output before the ``tanh`` (``[G, B, out]``)."""
-        last = len(self.weights) - 1
-        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            x = torch.baddbmm(b, x, w)
-            if i < last:
-                x = x.relu_()  # in place: baddbmm's backward does not need its output
-        return x
+        return stacked_mlp(self.weights, self.biases, x)
+
+    def tensors(self) -> list[torch.Tensor]:
+        """The parameters in the order :meth:`with_tensors` takes them (weights, then biases)."""
+        return [*self.weights, *self.biases]
+
+    def with_tensors(self, tensors: Sequence[torch.Tensor]) -> MLPTensors:
+        """This network's computation on other tensors of the same shapes (for ``torch.func``:
+        gradients with respect to ``tensors``, the parameters left untouched)."""
+        n = len(self.weights)
+        return MLPTensors(tuple(tensors[:n]), tuple(tensors[n:]), self.out_tanh)
+
+
+def stacked_mlp(
+    weights: Sequence[torch.Tensor], biases: Sequence[torch.Tensor], x: torch.Tensor
+) -> torch.Tensor:
+    """Pre-activation output ``[G, B, out]`` of stacked MLPs: ``x`` ``[G, B, in]``, weights
+    ``[G, in_k, out_k]`` and biases ``[G, 1, out_k]`` per layer, ReLU between layers."""
+    last = len(weights) - 1
+    for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        x = torch.baddbmm(b, x, w)
+        if i < last:
+            x = x.relu_()  # in place: baddbmm's backward does not need its output
+    return x
+
+
+@dataclass(frozen=True)
+class MLPTensors:
+    """A :class:`StackedMLP` evaluated on given tensors; same call interface."""
+
+    weights: tuple[torch.Tensor, ...]
+    biases: tuple[torch.Tensor, ...]
+    out_tanh: bool = False
+
+    def pre_activation(self, x: torch.Tensor) -> torch.Tensor:
+        return stacked_mlp(self.weights, self.biases, x)
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.pre_activation(x)
+        return torch.tanh(out) if self.out_tanh else out
 
 
 def _uniform(shape: torch.Size, bound: float, gen: torch.Generator | None) -> torch.Tensor:
@@ -93,7 +128,11 @@ def groupwise_clip_grad_norm_(module: StackedMLP, max_norm: float) -> torch.Tens
 
     Shape of the result: ``[G]``. No host sync.
     """
-    grads = [p.grad for p in module.parameters() if p.grad is not None]
+    return groupwise_clip_([p.grad for p in module.parameters() if p.grad is not None], max_norm)
+
+
+def groupwise_clip_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
+    """:func:`groupwise_clip_grad_norm_` on gradients ``[G, ...]`` given as tensors, in place."""
     sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)  # [G]
     norms = sq.sqrt()
     factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)

@@ -98,8 +98,15 @@ def phi_cross(values: torch.Tensor, profiles: RiskProfiles, params: CPTParams | 
     lam_j = p.lam.transpose(1, 2).unsqueeze(-1)
     wp = profiles.w_plus_const.transpose(1, 2).unsqueeze(-1)
     wm = profiles.w_minus_const.transpose(1, 2).unsqueeze(-1)
+    # validated where profiles and adaptive parameters are built; a check here would sync
     transform = CPTParams(
-        alpha=alpha_j, beta=alpha_j, lam=lam_j, gamma=1.0, delta=1.0, weighting="identity"
+        alpha=alpha_j,
+        beta=alpha_j,
+        lam=lam_j,
+        gamma=1.0,
+        delta=1.0,
+        weighting="identity",
+        validate=False,
     )
     r = values.unsqueeze(2)  # [S, N, 1, B]
     u = utility(r, transform)  # x^a_j for gains, -lam_j (-x)^a_j for losses

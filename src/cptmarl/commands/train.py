@@ -67,6 +67,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="override any config key (YAML value; dotted keys for nested ones)",
     )
     p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events")
+    p.add_argument(
+        "--compile",
+        action="store_true",
+        help="compile each update with torch.compile (a faster update after a one-off "
+        "compile of up to a minute; pays off on long runs)",
+    )
     p.add_argument("--out", required=True, type=directory_path, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -86,8 +92,9 @@ def config_from_args(args: argparse.Namespace):
         value = getattr(args, flag)
         if value is not None:
             overrides[key] = value
-    if args.tensorboard:
-        overrides["tensorboard"] = True
+    for flag in ("tensorboard", "compile"):
+        if getattr(args, flag):
+            overrides[flag] = True
     if args.resume and args.config is None and (args.out / "config.yaml").is_file():
         # Resuming without restating the config: the run's own resolved config.
         return load_config(args.out / "config.yaml", overrides)

@@ -91,6 +91,10 @@ class TrainConfig:
     threads: int = 1
     checkpoint_every: int = 10
     tensorboard: bool = False
+    #: run each update as one torch.compile'd graph: compiling costs seconds to a minute at the
+    #: first update, and each update is then faster (benchmarks/results/learner.md); results
+    #: agree with the eager updates up to float rounding. Not with distribution "quantile".
+    compile: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -291,9 +295,15 @@ def validate(c: TrainConfig) -> None:
         f"updates_per_iteration must be an integer >= 0, got {c.updates_per_iteration!r}",
     )
     _check(c.threads <= 1024, f"threads must be at most 1024, got {c.threads}")
+    for name in ("tensorboard", "compile"):
+        _check(
+            isinstance(getattr(c, name), bool),
+            f"{name} must be true or false, got {getattr(c, name)!r}",
+        )
     _check(
-        isinstance(c.tensorboard, bool),
-        f"tensorboard must be true or false, got {c.tensorboard!r}",
+        not (c.compile and c.variant == "distributional" and c.distribution == "quantile"),
+        "compile: true does not work with distribution: quantile (torch.compile cannot trace "
+        "its custom gradient); use distribution: mixture, or compile: false",
     )
     for name in ("lr_actor", "lr_critic", "tau", "exp_clip"):
         value = getattr(c, name)

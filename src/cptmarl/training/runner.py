@@ -113,6 +113,7 @@ def build(config: TrainConfig) -> Setup:
         n_atoms=config.n_atoms,
         mixture_loss=config.mixture_loss,
         preact_limit=config.preact_limit,
+        compile=config.compile,
     )
     init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
     learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG

@@ -1,0 +1,89 @@
+"""``compile: true``: the update as one torch.compile'd graph agrees with the eager update.
+
+Each case compiles two small graphs (with and without the actor step), 10-40 s on 2 cores.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cptmarl.errors import UserError
+from cptmarl.training.config import load_config
+from cptmarl.training.runner import Trainer
+
+LOSSES = ("loss/critic/", "loss/actor/")
+
+CASES = {
+    # Spread, CPT actor scaling, per-network gradient clipping, a critic warm-up iteration
+    "cpt": dict(
+        env="spread",
+        env_kwargs={"max_steps": 8},
+        variant="cpt",
+        agents="tk92",
+        grad_clip=0.5,
+        steps_per_iteration=8,
+    ),
+    # auction, distributional mixture critic with unit-mass steps, one fixed Bayes-Nash bidder
+    "distributional": dict(
+        env="auction",
+        env_kwargs={"n_bidders": 2},
+        variant="distributional",
+        distribution="mixture",
+        mixture_loss="unit_mass",
+        preact_limit=2.0,
+        agents=["tk92", {"policy": "bne"}],
+        steps_per_iteration=4,
+    ),
+}
+
+
+def config(case: str, **kw):
+    base = dict(
+        iterations=3,
+        actor_warmup=1,
+        num_envs=4,
+        updates_per_iteration=3,
+        batch_size=16,
+        hidden=[16, 16],
+        seeds=[0, 1],
+    )
+    return load_config({**base, **CASES[case], **kw})
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_compiled_update_agrees_with_eager(case):
+    runs = {}
+    for compiled in (False, True):
+        t = Trainer(config(case, compile=compiled))
+        for _ in range(3):
+            t.run_iteration()
+        runs[compiled] = t
+    eager, comp = runs[False], runs[True]
+    checked = 0
+    for a, b in zip(eager.rows, comp.rows, strict=True):
+        for k, v in a.items():
+            if k.startswith(LOSSES):
+                assert b[k] == pytest.approx(v, rel=1e-4, abs=1e-5), k
+                checked += 1
+    assert checked > 0
+    for name in ("actor", "critic", "target_actor"):
+        for p, q in zip(
+            getattr(eager.setup.learner, name).tensors(),
+            getattr(comp.setup.learner, name).tensors(),
+            strict=True,
+        ):
+            torch.testing.assert_close(q, p, rtol=1e-4, atol=1e-5)
+    # the compiled path stepped the optimisers' own state (what checkpoints save)
+    opt = comp.setup.learner.critic_opt
+    assert all(float(s["step"]) == 3 * 3 for s in opt.state.values())
+
+
+def test_compile_with_quantile_critics_is_a_clear_error():
+    with pytest.raises(UserError, match="compile: true does not work with distribution: quantile"):
+        load_config({"env": "auction", "variant": "distributional", "compile": True})
+
+
+def test_compile_must_be_a_bool():
+    with pytest.raises(UserError, match="compile must be true or false, got 'fast'"):
+        load_config({"compile": "fast"})
