@@ -37,18 +37,22 @@ bench: $(STAMP)
 # cptmarl against the TorchRL MADDPG tutorial and BenchMARL on the same work (the team's timing
 # script in ../shared/peers, which installs the peers into a temporary folder on first use).
 PEERS ?= ../shared/peers/run.sh
+# COMPILE=1 (default): cptmarl with --compile, its fastest setting; COMPILE=0: eager updates
+COMPILE ?= 1
+PEERS_OUT = benchmarks/results/$(if $(filter 0,$(COMPILE)),peers-eager,peers).md
+PEERS_PY = $(if $(filter 0,$(COMPILE)),$(CURDIR)/$(BIN)/python,$(CURDIR)/benchmarks/cptmarl_compiled.sh)
 bench-peers: $(STAMP)
 	@test -f $(PEERS) || { echo "bench-peers needs the peers script at $(PEERS) (set PEERS=...)"; exit 2; }
-	{ echo '# cptmarl vs peers'; echo; echo 'Command: `make bench-peers` (THREADS="1 2" $(PEERS))'; \
+	{ echo '# cptmarl vs peers'; echo; \
+	  echo 'Command: `make bench-peers COMPILE=$(COMPILE)` (THREADS="1 2" $(PEERS); cptmarl $(if $(filter 0,$(COMPILE)),with eager updates,with --compile))'; \
 	  echo "Machine: $$(nproc) cores, $$(date -u +%Y-%m-%d)"; echo; \
-	  THREADS="1 2" CPT_PY=$(CURDIR)/$(BIN)/python bash $(PEERS) 2>/dev/null | grep -v '^round'; } \
-	  > benchmarks/results/peers.md.tmp
-	$(BIN)/python benchmarks/peers_one_thread.py < benchmarks/results/peers.md.tmp \
-	  > benchmarks/results/peers.one-thread.tmp
-	cat benchmarks/results/peers.one-thread.tmp >> benchmarks/results/peers.md.tmp
-	rm benchmarks/results/peers.one-thread.tmp
-	mv benchmarks/results/peers.md.tmp benchmarks/results/peers.md
-	cat benchmarks/results/peers.md
+	  THREADS="1 2" CPT_PY=$(PEERS_PY) bash $(PEERS) 2>/dev/null | grep -v '^round'; } \
+	  > $(PEERS_OUT).tmp
+	$(BIN)/python benchmarks/peers_one_thread.py < $(PEERS_OUT).tmp > $(PEERS_OUT).one-thread
+	cat $(PEERS_OUT).one-thread >> $(PEERS_OUT).tmp
+	rm $(PEERS_OUT).one-thread
+	mv $(PEERS_OUT).tmp $(PEERS_OUT)
+	cat $(PEERS_OUT)
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache

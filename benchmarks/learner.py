@@ -77,12 +77,13 @@ def stacked_update_s(S: int, B: int, variant: str, repeats: int, **spec_kw) -> f
     return time_it(lambda: learner.update(batch), repeats)
 
 
-#: The arms of the matmul-limit table: (label, variant, extra LearnerSpec fields).
+#: The arms of the matmul-limit table: (label, variant, extra LearnerSpec fields, whether a
+#: compile: true row follows; quantile critics cannot be compiled).
 LIMIT_ARMS = (
-    ("maddpg", "maddpg", {}),
-    ("cpt", "cpt", {}),
-    ("distributional, 64 quantiles", "distributional", {}),
-    ("distributional, mixture of 8", "distributional", {"distribution": "mixture"}),
+    ("maddpg", "maddpg", {}, True),
+    ("cpt", "cpt", {}, True),
+    ("distributional, 64 quantiles", "distributional", {}, False),
+    ("distributional, mixture of 8", "distributional", {"distribution": "mixture"}, True),
 )
 
 
@@ -103,6 +104,9 @@ def lever_rows(B: int, repeats: int) -> list[str]:
         ),
         "Adam, foreach": lambda: _with_adam(make_learner(1, "cpt"), foreach=True).update,
         "torch.compile(update), inductor": lambda: torch.compile(make_learner(1, "cpt").update),
+        "compile: true (one graph: torch.func gradients, Adam on tensors)": lambda: (
+            make_learner(1, "cpt", compile=True).update
+        ),
     }
     times: dict[str, list[float]] = {k: [] for k in arms}
     first_call: dict[str, float] = {}
@@ -128,23 +132,33 @@ def lever_rows(B: int, repeats: int) -> list[str]:
 
 
 def matmul_limit_rows(B: int, repeats: int) -> list[str]:
-    """Per arm: the update's time, its matmuls' time alone, their ratio, op count and GFLOP/s."""
+    """Per arm: the update's time, its matmuls' time alone, their ratio, op count and GFLOP/s.
+
+    A ``compile: true`` row reuses its eager arm's matmuls: the same GEMMs, which inductor
+    calls as external kernels that a dispatch mode cannot see."""
     rows = []
-    for label, variant, kw in LIMIT_ARMS:
+    for label, variant, kw, compiled_row in LIMIT_ARMS:
         learner = make_learner(1, variant, **kw)
         batch = random_batch(1, B, torch.Generator().manual_seed(0))
         for _ in range(5):  # Adam's state exists before recording
             learner.update(batch)
         calls, n_ops = record_matmuls(lambda learner=learner, batch=batch: learner.update(batch))
-        update = best_of(lambda learner=learner, batch=batch: learner.update(batch), repeats)
         gemm = replay_seconds(calls, repeats=4 * repeats)
         gflop = sum(c.flops for c in calls) / 1e9
-        rows.append(
-            f"| {label} | {torch.get_num_threads()} | {update * 1e3:.2f} | {gemm * 1e3:.2f} | "
-            f"{update / gemm:.2f}x | {len(calls)} / {n_ops} | {gflop:.3f} | "
-            f"{gflop / gemm:.0f} | {'met' if update / gemm <= 1.5 else 'missed'} |"
-        )
-        print(rows[-1], flush=True)
+        arms = [(label, learner, f"{len(calls)} / {n_ops}")]
+        if compiled_row:
+            comp = make_learner(1, variant, compile=True, **kw)
+            for _ in range(5):  # the first call compiles
+                comp.update(batch)
+            arms.append((f"{label}, compile: true", comp, f"{len(calls)} / one graph"))
+        for name, lrn, ops in arms:
+            update = best_of(lambda lrn=lrn, batch=batch: lrn.update(batch), repeats)
+            rows.append(
+                f"| {name} | {torch.get_num_threads()} | {update * 1e3:.2f} | "
+                f"{gemm * 1e3:.2f} | {update / gemm:.2f}x | {ops} | {gflop:.3f} | "
+                f"{gflop / gemm:.0f} | {'met' if update / gemm <= 1.5 else 'missed'} |"
+            )
+            print(rows[-1], flush=True)
     return rows
 
 
@@ -157,7 +171,7 @@ def loop_update_s(B: int, repeats: int) -> float:
     )
 
 
-def paper_scale_run(iterations: int) -> tuple[float, float, float]:
+def paper_scale_run(iterations: int, compile: bool = False) -> tuple[float, float, float]:
     from cptmarl.training.config import load_config
     from cptmarl.training.runner import Trainer
 
@@ -168,6 +182,7 @@ def paper_scale_run(iterations: int) -> tuple[float, float, float]:
             "agents": "tk92",
             "iterations": iterations,
             "seeds": [0],
+            "compile": compile,
         }
     )
     trainer = Trainer(config)
@@ -255,10 +270,11 @@ def main() -> None:
         "",
         "## Levers (cpt update, batch 128, 1 seed, 1 torch thread)",
         "",
-        "Each lever against the learner as shipped (fused Adam), best of 3 interleaved rounds. "
-        "torch.compile breaks the update's graph at "
-        "each backward and optimiser step and at the critic's requires_grad switch, so the "
-        "compiled pieces add guards and calls instead of removing them.",
+        "Each lever against the learner as shipped (fused Adam, eager), best of 3 interleaved "
+        "rounds. torch.compile of the eager update breaks its graph at each backward and "
+        "optimiser step, so the compiled pieces add guards and calls instead of removing them; "
+        "`compile: true` traces the whole update as one graph instead (gradients by torch.func, "
+        "Adam as tensor arithmetic on the optimisers' own state).",
         "",
         "| lever | torch threads | update (ms) | / as shipped | first call (s) |",
         "|---|---|---|---|---|",
@@ -267,15 +283,18 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     if not args.skip_run:
         torch.set_num_threads(1)
-        wall, env_rate, upd_rate = paper_scale_run(args.iterations)
-        lines += [
-            "",
-            f"Paper-scale Simple Spread run, CPT variant, one seed, {args.iterations} iterations "
-            "x (10 envs x 100 steps + 100 updates at batch 128), 1 torch thread: "
-            f"**{wall:.1f} s** wall ({env_rate:.0f} env-steps/s in rollouts, "
-            f"{upd_rate:.0f} updates/s). Target <= 120 s: {'met' if wall <= 120 else 'missed'}.",
-        ]
-        print(lines[-1])
+        for compile in (False, True):
+            wall, env_rate, upd_rate = paper_scale_run(args.iterations, compile)
+            lines += [
+                "",
+                f"Paper-scale Simple Spread run, CPT variant, one seed, {args.iterations} "
+                "iterations x (10 envs x 100 steps + 100 updates at batch 128), 1 torch thread"
+                f"{', compile: true (its compile included)' if compile else ''}: "
+                f"**{wall:.1f} s** wall ({env_rate:.0f} env-steps/s in rollouts, "
+                f"{upd_rate:.0f} updates/s after the first iteration). Target <= 120 s: "
+                f"{'met' if wall <= 120 else 'missed'}.",
+            ]
+            print(lines[-1])
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
     print(f"written to {args.out}")

@@ -87,3 +87,24 @@ def test_compile_with_quantile_critics_is_a_clear_error():
 def test_compile_must_be_a_bool():
     with pytest.raises(UserError, match="compile must be true or false, got 'fast'"):
         load_config({"compile": "fast"})
+
+
+def test_a_failing_compile_is_a_one_line_error(tmp_path, capsys, monkeypatch):
+    """Where torch.compile cannot work (here: a stand-in failure, as without a C++ compiler)."""
+    from cptmarl.cli import main
+
+    def broken(fn, **kwargs):
+        def call(*args, **kw):
+            raise RuntimeError("InductorError: no working C++ compiler found\n(long details)")
+
+        return call
+
+    monkeypatch.setattr(torch, "compile", broken)
+    argv = ["train", "--env", "spread", "--iterations", "1", "--num-envs", "2", "--compile"]
+    argv += ["--batch-size", "8", "--set", "steps_per_iteration=8", "--quiet"]
+    argv += ["--out", str(tmp_path / "r")]
+    assert main(argv) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert "compile: true failed while compiling the update" in err[0]
+    assert "no working C++ compiler" in err[0] and "without --compile" in err[0]

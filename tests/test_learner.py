@@ -407,3 +407,62 @@ def test_preact_limit_penalty_is_zero_inside_the_limit():
     pre = torch.tensor([-1.9, 0.0, 1.99, 2.5, -3.0]).view(1, 5, 1).expand(t.setup.learner.G, 5, 1)
     got = t.setup.learner._saturation(pre)
     torch.testing.assert_close(got, torch.full_like(got, (0.25 + 1.0) / 5))
+
+
+# ------------------------------------------------------------------------ actor averaging
+def test_average_actor_is_the_uniform_mean_of_the_averaged_iterations(tmp_path):
+    c = tiny(iterations=4, average_actor_from=0.5, seeds=[0, 1])
+    t = Trainer(c)
+    seen = []
+    for it in range(4):
+        t.run_iteration()
+        if it >= 2:  # floor(0.5 * 4) = 2: iterations 2 and 3 join the average
+            seen.append([p.detach().clone() for p in t.setup.learner.actor.tensors()])
+    learner = t.setup.learner
+    assert learner.n_averaged == 2
+    for k, p in enumerate(learner.average_actor.tensors()):
+        torch.testing.assert_close(p, (seen[0][k] + seen[1][k]) / 2, rtol=1e-6, atol=1e-7)
+    assert not torch.equal(seen[0][0], seen[1][0])  # the average is not one of its terms
+
+
+def test_the_saved_policy_is_the_average(tmp_path):
+    from cptmarl.training.io import latest_policy, load_checkpoint
+
+    c = tiny(iterations=4, average_actor_from=0.25, checkpoint_every=2)
+    train(c, tmp_path / "run", progress=False)
+    policy = load_checkpoint(latest_policy(tmp_path / "run"), "cpu")
+    assert policy["averaged_iterations"] == 3
+    state = load_checkpoint(tmp_path / "run/checkpoints/last.pt", "cpu")
+    average = state["learner"]["average_actor"]
+    assert all(torch.equal(policy["actor"][k], average[k]) for k in average)
+    assert not torch.equal(policy["actor"]["weights.0"], state["learner"]["actor"]["weights.0"])
+
+
+def test_resume_keeps_the_average_exact(tmp_path, monkeypatch):
+    c = tiny(iterations=5, average_actor_from=0.2, checkpoint_every=2)
+    train(c, tmp_path / "full", progress=False)
+    original = Trainer.run_iteration
+    calls = {"n": 0}
+
+    def interrupted(self):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return original(self)
+
+    monkeypatch.setattr(Trainer, "run_iteration", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        train(c, tmp_path / "cut", progress=False)
+    monkeypatch.setattr(Trainer, "run_iteration", original)
+    train(c, tmp_path / "cut", resume=True, progress=False)
+    from cptmarl.training.io import latest_policy, load_checkpoint
+
+    a = load_checkpoint(latest_policy(tmp_path / "full"), "cpu")["actor"]
+    b = load_checkpoint(latest_policy(tmp_path / "cut"), "cpu")["actor"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("value", [1.0, -0.1, "half", True])
+def test_average_actor_from_must_be_a_fraction(value):
+    with pytest.raises(UserError, match="average_actor_from must be null"):
+        tiny(average_actor_from=value)

@@ -21,6 +21,7 @@ masked out, so they never change. The fifth variant, ``distributional``, lives i
 
 from __future__ import annotations
 
+import copy
 import functools
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -32,6 +33,7 @@ from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_sta
 from cptmarl.agents.networks import StackedMLP, groupwise_clip_, polyak_update
 from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
+from cptmarl.errors import TrainingError
 
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
 
@@ -164,6 +166,11 @@ class CPTMADDPG:
         for i, a in enumerate(spec.action_dims):
             self.action_mask[i, :a] = 1.0
         self.own_slot = torch.eye(N, dtype=torch.bool, device=self.device).view(1, N, 1, N, 1)
+        # Uniform average of the actors' weights over the iterations it was given (see
+        # add_to_average); None until the first.
+        self.average_actor: StackedMLP | None = None
+        self.n_averaged = 0
+        self._compiled_once = False  # spec.compile: the first update has compiled
         self.adaptive: AdaptiveParams | None = None
         if spec.variant == "dynamic":
             self.adaptive = AdaptiveParams(profiles.params, profiles.is_cpt).to(self.device)
@@ -276,7 +283,18 @@ class CPTMADDPG:
         for opt in (self.actor_opt, self.critic_opt):
             init_adam_state(opt)
         adam = {"actor": adam_state(self.actor_opt), "critic": adam_state(self.critic_opt)}
-        return self._compiled_update(batch, train_actor, adam)
+        if self._compiled_once:
+            return self._compiled_update(batch, train_actor, adam)
+        try:  # the first call compiles: where torch.compile cannot work, say so in one line
+            out = self._compiled_update(batch, train_actor, adam)
+        except Exception as exc:  # noqa: BLE001 - inductor raises many types (no C++ compiler...)
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise TrainingError(
+                f"compile: true failed while compiling the update ({type(exc).__name__}: "
+                f"{first}); train without --compile (compile: false)"
+            ) from exc
+        self._compiled_once = True
+        return out
 
     @functools.cached_property
     def _compiled_update(self):
@@ -438,6 +456,29 @@ class CPTMADDPG:
         self.adaptive_opt.step()
         return {"bellman_gap": gap.detach(), "adaptive_loss": loss.detach()}
 
+    # ----------------------------------------------------------------------------- averaging
+    @torch.no_grad()
+    def add_to_average(self) -> None:
+        """Add the actors' current weights to their running uniform average.
+
+        Why: in self-play the learners' bid functions keep circling the equilibrium instead of
+        settling on it (each critic chases the other's last bids), and the time average of
+        such dynamics lies far closer to the equilibrium than the last iterate does
+        (docs/learner.md). Rollouts keep using the online actors; the average is the policy
+        that is saved for evaluation (``policy_actor``).
+        """
+        if self.average_actor is None:
+            self.average_actor = copy.deepcopy(self.actor).requires_grad_(False)
+            self.n_averaged = 1
+            return
+        self.n_averaged += 1
+        polyak_update(self.average_actor, self.actor, 1.0 / self.n_averaged)
+
+    @property
+    def policy_actor(self) -> StackedMLP:
+        """The actors a run's policy is: their average where one was kept, else the online ones."""
+        return self.actor if self.average_actor is None else self.average_actor
+
     # ----------------------------------------------------------------------------- state
     def state_dict(self) -> dict:
         state = {
@@ -451,6 +492,9 @@ class CPTMADDPG:
         if self.adaptive is not None:
             state["adaptive"] = self.adaptive.state_dict()
             state["adaptive_opt"] = self.adaptive_opt.state_dict()
+        if self.average_actor is not None:
+            state["average_actor"] = self.average_actor.state_dict()
+            state["n_averaged"] = self.n_averaged
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -463,3 +507,8 @@ class CPTMADDPG:
         if self.adaptive is not None:
             self.adaptive.load_state_dict(state["adaptive"])
             self.adaptive_opt.load_state_dict(state["adaptive_opt"])
+        self.average_actor, self.n_averaged = None, 0
+        if "average_actor" in state:
+            self.average_actor = copy.deepcopy(self.actor).requires_grad_(False)
+            self.average_actor.load_state_dict(state["average_actor"])
+            self.n_averaged = int(state["n_averaged"])

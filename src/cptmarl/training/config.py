@@ -67,6 +67,11 @@ class TrainConfig:
     #: pushed into saturation has no gradient left to come back with; 2.0 keeps actions inside
     #: [-0.964, 0.964] and costs nothing within it.
     preact_limit: float | None = None
+    #: keep a uniform average of the actors' weights over the iterations from this fraction
+    #: of the run on (0.5: its second half), and save that average as the run's policy (what
+    #: evaluate and fixed-policy agents use); None: the last actors. For self-play, whose
+    #: learners circle an equilibrium (docs/learner.md).
+    average_actor_from: float | None = None
     sigma_start: float = 0.9
     sigma_end: float = 0.1
     nu: float = 1.0
@@ -295,6 +300,12 @@ def validate(c: TrainConfig) -> None:
         f"updates_per_iteration must be an integer >= 0, got {c.updates_per_iteration!r}",
     )
     _check(c.threads <= 1024, f"threads must be at most 1024, got {c.threads}")
+    _check(
+        c.average_actor_from is None
+        or (_is_real(c.average_actor_from) and 0 <= c.average_actor_from < 1),
+        f"average_actor_from must be null (off) or a fraction in [0, 1), "
+        f"got {c.average_actor_from!r}",
+    )
     for name in ("tensorboard", "compile"):
         _check(
             isinstance(getattr(c, name), bool),

@@ -133,6 +133,13 @@ def sigma_at(config: TrainConfig, iteration: int) -> float:
     return config.sigma_start + (config.sigma_end - config.sigma_start) * min(1.0, frac)
 
 
+def averaging_due(config: TrainConfig, iteration: int) -> bool:
+    """Whether the actors after ``iteration`` (0-based) join their average: from
+    ``floor(average_actor_from * iterations)`` on."""
+    start = config.average_actor_from
+    return start is not None and iteration >= math.floor(start * config.iterations)
+
+
 def adaptive_due(config: TrainConfig, iteration: int) -> bool:
     """Adaptive parameters: frozen before ``freeze_iterations``, then every ``update_every``."""
     a = config.adaptive
@@ -219,6 +226,8 @@ class Trainer:
         self.frames += self.E * self.config.steps_per_iteration
         t1 = time.perf_counter()
         stats = self._updates(it)
+        if averaging_due(self.config, it):
+            self.setup.learner.add_to_average()
         update_s = time.perf_counter() - t1
         rows = self._rows(it, sigma, rollout, stats, rollout_s, update_s)
         self.iteration += 1
@@ -411,7 +420,9 @@ def save_policy(trainer: Trainer, path: Path) -> None:
         "policy",
         {
             "iteration": trainer.iteration,
-            "actor": learner.actor.state_dict(),
+            # the run's policy: the actors' average where one is kept (average_actor_from)
+            "actor": learner.policy_actor.state_dict(),
+            "averaged_iterations": learner.n_averaged,
             "config": trainer.config.to_dict(),
             "agent_names": list(trainer.setup.agent_names),
             # agents whose actors the stacked "actor" holds, per seed, in this order
