@@ -109,7 +109,7 @@ def test_trained_spread_team_beats_a_random_policy(tmp_path):
 #: Margins of the slow theory tests, in bid units (v_max = 100), from the 5-seed preset runs of
 #: the theory reproduction (docs/theory-checks/): see each test's docstring.
 T2_BR_MARGIN = 1.5
-T3_EQ_MARGIN = 4.0
+T3_EQ_MARGIN = 3.0
 
 
 def _theory_distance(run_dir, preset: str):
@@ -162,11 +162,12 @@ def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
     """T3 with the preset's budget on two of its seeds: two TK92 bidders in self-play.
 
     The symmetric CPT equilibrium lies 1.3-6.7 below v/2 on v in [10, 90]. Measured over seeds
-    0-4 with this config (the theory reproduction), mean |bid - b(v)| per bidder: 1.51/1.25,
-    2.62/1.96, 3.21/2.75, 1.31/4.12, 3.10/3.24; mean |bid - v/2| 4.98/5.82, 2.86/4.20,
-    2.39/2.79, 4.46/1.98, 7.92/2.88. That misses T3's 2% tolerance in three seeds (issue 12
-    stays open on it), so this asserts what every seed shows, both bidders within T3_EQ_MARGIN
-    (4) of b(v), and that on average they are closer to b(v) than to v/2, on seeds 0-1.
+    0-4 with this config (160 iterations, the actors' average over the second half; the theory
+    reproduction), mean |bid - b(v)| per bidder: 0.98/1.27, 2.50/1.75, 1.34/1.13, 2.61/1.13,
+    1.28/2.07; mean |bid - v/2| 4.99/4.86, 3.07/5.16, 5.87/4.97, 2.60/5.30, 4.84/6.03. T3 is
+    inconclusive there (1.96% [1.47, 2.46]%, tolerance 2%), so this asserts what every seed
+    shows, both bidders within T3_EQ_MARGIN (3) of b(v), and that on average they are closer to
+    b(v) than to v/2, on seeds 0-1 (about 17 minutes: marked slow).
     """
     seeds = [0, 1]
     run = _train_theory(tmp_path, "theory-sym-cpt", seeds)
