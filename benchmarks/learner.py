@@ -131,7 +131,7 @@ def lever_rows(B: int, repeats: int) -> list[str]:
     return rows
 
 
-def matmul_limit_rows(B: int, repeats: int) -> list[str]:
+def matmul_limit_rows(B: int, repeats: int, times: dict[str, float]) -> list[str]:
     """Per arm: the update's time, its matmuls' time alone, their ratio, op count and GFLOP/s.
 
     A ``compile: true`` row reuses its eager arm's matmuls: the same GEMMs, which inductor
@@ -153,6 +153,7 @@ def matmul_limit_rows(B: int, repeats: int) -> list[str]:
             arms.append((f"{label}, compile: true", comp, f"{len(calls)} / one graph"))
         for name, lrn, ops in arms:
             update = best_of(lambda lrn=lrn, batch=batch: lrn.update(batch), repeats)
+            times[name] = update
             rows.append(
                 f"| {name} | {torch.get_num_threads()} | {update * 1e3:.2f} | "
                 f"{gemm * 1e3:.2f} | {update / gemm:.2f}x | {ops} | {gflop:.3f} | "
@@ -262,9 +263,18 @@ def main() -> None:
         "matmuls / aten ops per update | GFLOP per update | matmul GFLOP/s | target |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
+    summaries: list[str] = []
     for threads in sorted({1, args.threads}):
         torch.set_num_threads(threads)
-        lines += matmul_limit_rows(128, args.repeats)
+        times: dict[str, float] = {}
+        lines += matmul_limit_rows(128, args.repeats, times)
+        ratio = times["distributional, mixture of 8, compile: true"] / times["cpt, compile: true"]
+        summaries.append(
+            f"- {threads} torch thread(s), both compiled: a distributional update (mixture of 8) "
+            f"costs {ratio:.2f}x a cpt update (target <= 1.5x: "
+            f"{'met' if ratio <= 1.5 else 'missed'})"
+        )
+    lines += ["", *summaries]
     torch.set_num_threads(1)
     lines += [
         "",
