@@ -208,23 +208,28 @@ def read_csv(path):
         return list(csv.DictReader(f))
 
 
-def test_resume_reproduces_an_uninterrupted_run(tmp_path, monkeypatch):
-    c = tiny(variant="cpt", agents="tk92", iterations=5, checkpoint_every=2, seeds=[0, 1])
-    train(c, tmp_path / "full", progress=False)
-    calls = {"n": 0}
-    original = Trainer.run_iteration
+def train_interrupted(config, out, monkeypatch, at_call: int) -> None:
+    """Train into ``out`` until a Ctrl-C during the ``at_call``-th iteration of this call."""
+    original, calls = Trainer.run_iteration, {"n": 0}
 
     def interrupted(self):
         calls["n"] += 1
-        if calls["n"] == 4:  # Ctrl-C during the 4th iteration; last checkpoint after 2
+        if calls["n"] == at_call:
             raise KeyboardInterrupt
         return original(self)
 
     monkeypatch.setattr(Trainer, "run_iteration", interrupted)
     with pytest.raises(KeyboardInterrupt, match="resume"):
-        train(c, tmp_path / "cut", progress=False)
-    assert not (tmp_path / "cut" / "finished.json").exists()
+        train(config, out, progress=False)
     monkeypatch.setattr(Trainer, "run_iteration", original)
+
+
+def test_resume_reproduces_an_uninterrupted_run(tmp_path, monkeypatch):
+    c = tiny(variant="cpt", agents="tk92", iterations=5, checkpoint_every=2, seeds=[0, 1])
+    train(c, tmp_path / "full", progress=False)
+    # Ctrl-C during the 4th iteration; last checkpoint after 2
+    train_interrupted(c, tmp_path / "cut", monkeypatch, at_call=4)
+    assert not (tmp_path / "cut" / "finished.json").exists()
     train(c, tmp_path / "cut", resume=True, progress=False)
     full, cut = read_csv(tmp_path / "full/metrics.csv"), read_csv(tmp_path / "cut/metrics.csv")
     assert without_timing(full) == without_timing(cut)
@@ -441,19 +446,7 @@ def test_the_saved_policy_is_the_average(tmp_path):
 def test_resume_keeps_the_average_exact(tmp_path, monkeypatch):
     c = tiny(iterations=5, average_actor_from=0.2, checkpoint_every=2)
     train(c, tmp_path / "full", progress=False)
-    original = Trainer.run_iteration
-    calls = {"n": 0}
-
-    def interrupted(self):
-        calls["n"] += 1
-        if calls["n"] == 4:
-            raise KeyboardInterrupt
-        return original(self)
-
-    monkeypatch.setattr(Trainer, "run_iteration", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        train(c, tmp_path / "cut", progress=False)
-    monkeypatch.setattr(Trainer, "run_iteration", original)
+    train_interrupted(c, tmp_path / "cut", monkeypatch, at_call=4)
     train(c, tmp_path / "cut", resume=True, progress=False)
     from cptmarl.training.io import latest_policy, load_checkpoint
 
