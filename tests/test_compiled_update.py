@@ -5,6 +5,9 @@ Each case compiles two small graphs (with and without the actor step), 10-40 s o
 
 from __future__ import annotations
 
+import os
+import shutil
+
 import pytest
 import torch
 
@@ -51,6 +54,12 @@ def config(case: str, **kw):
     return load_config({**base, **CASES[case], **kw})
 
 
+#: inductor compiles C++ on the CPU; without a compiler `compile: true` stops with a one-line
+#: error (tested below), and there is nothing to compare
+HAS_CXX = any(shutil.which(c) for c in (os.environ.get("CXX", "g++"), "g++", "c++", "clang++"))
+
+
+@pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler on the CPU")
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_compiled_update_agrees_with_eager(case):
     runs = {}
