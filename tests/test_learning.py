@@ -167,7 +167,7 @@ def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
     1.28/2.07; mean |bid - v/2| 4.99/4.86, 3.07/5.16, 5.87/4.97, 2.60/5.30, 4.84/6.03. T3 is
     inconclusive there (1.96% [1.47, 2.46]%, tolerance 2%), so this asserts what every seed
     shows, both bidders within T3_EQ_MARGIN (3) of b(v), and that on average they are closer to
-    b(v) than to v/2, on seeds 0-1 (about 17 minutes: marked slow).
+    b(v) than to v/2, on seeds 0-1 (about 7 minutes: marked slow).
     """
     seeds = [0, 1]
     run = _train_theory(tmp_path, "theory-sym-cpt", seeds)
