@@ -358,14 +358,14 @@ def test_tensorboard_events_are_written(tmp_path):
 
 
 def test_gradient_clipping_is_per_network():
-    from cptmarl.agents.networks import StackedMLP, groupwise_clip_grad_norm_
+    from cptmarl.agents.networks import StackedMLP, groupwise_clip_
 
     net = StackedMLP(3, 4, [8], 2, generators=[torch.Generator().manual_seed(0)])
     x = torch.randn(3, 16, 4)
     scale = torch.tensor([1.0, 100.0, 1e-4]).view(3, 1, 1)  # one network's loss is tiny
     (net(x) * scale).sum().backward()
     before = torch.stack([p.grad.flatten(1).norm(dim=1) ** 2 for p in net.parameters()]).sum(0)
-    norms = groupwise_clip_grad_norm_(net, max_norm=1.0)
+    norms = groupwise_clip_([p.grad for p in net.parameters()], max_norm=1.0)
     torch.testing.assert_close(norms, before.sqrt())
     after = torch.stack([p.grad.flatten(1).norm(dim=1) ** 2 for p in net.parameters()]).sum(0)
     assert torch.all(after.sqrt() <= 1.0 + 1e-5)
@@ -415,7 +415,7 @@ def test_preact_limit_penalty_is_zero_inside_the_limit():
 
 
 # ------------------------------------------------------------------------ actor averaging
-def test_average_actor_is_the_uniform_mean_of_the_averaged_iterations(tmp_path):
+def test_average_actor_is_the_uniform_mean_of_the_averaged_iterations():
     c = tiny(iterations=4, average_actor_from=0.5, seeds=[0, 1])
     t = Trainer(c)
     seen = []

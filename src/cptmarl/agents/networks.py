@@ -123,16 +123,12 @@ def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
     torch._foreach_lerp_(tparams, list(online.parameters()), tau)
 
 
-def groupwise_clip_grad_norm_(module: StackedMLP, max_norm: float) -> torch.Tensor:
-    """Clip each group's gradient norm separately (as per-network clipping would); returns norms.
-
-    Shape of the result: ``[G]``. No host sync.
-    """
-    return groupwise_clip_([p.grad for p in module.parameters() if p.grad is not None], max_norm)
-
-
 def groupwise_clip_(grads: Sequence[torch.Tensor], max_norm: float) -> torch.Tensor:
-    """:func:`groupwise_clip_grad_norm_` on gradients ``[G, ...]`` given as tensors, in place."""
+    """Clip each group's gradient norm separately (as per-network clipping would), in place.
+
+    grads: the gradients ``[G, ...]`` of one stacked network's parameters. Returns the norms
+    before clipping, ``[G]``. No host sync.
+    """
     sq = torch.stack([g.pow(2).flatten(1).sum(1) for g in grads]).sum(0)  # [G]
     norms = sq.sqrt()
     factor = (max_norm / (norms + 1e-6)).clamp(max=1.0)
