@@ -94,17 +94,31 @@ def _merge(x: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
 
 def _weights(ux: torch.Tensor, uq: torch.Tensor, params: CPTParams) -> torch.Tensor:
     gain = (ux - params.ref if has_ref(params) else ux) >= 0
-    # Gains: suffix sums. P(X >= x_i) = sum_{j >= i} q_j (gains only, the best outcomes).
-    qg = torch.where(gain, uq, torch.zeros_like(uq))
-    ge = qg.flip(0).cumsum(0).flip(0)
-    gt = torch.cat([ge[1:], ge.new_zeros(1)])  # exact: P(X > x_i) = P(X >= x_{i+1})
+    ge, gt, le, lt = _rank_probs(uq, gain)
     pi_gain = weight_gain(ge, params) - weight_gain(gt, params)
-    # Losses: prefix sums. P(X <= x_j) = sum_{k <= j} q_k (losses only, the worst outcomes).
-    ql = torch.where(gain, torch.zeros_like(uq), uq)
-    le = ql.cumsum(0)
-    lt = torch.cat([le.new_zeros(1), le[:-1]])
     pi_loss = weight_loss(le, params) - weight_loss(lt, params)
     return torch.where(gain, pi_gain, pi_loss)
+
+
+def _rank_probs(q: torch.Tensor, gain: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """``P(X >= x_i)``, ``P(X > x_i)`` (gains) and ``P(X <= x_i)``, ``P(X < x_i)`` (losses) of
+    outcomes sorted along the last dim, with probabilities ``q`` that sum to 1; zero where they
+    do not apply (``gain``: the outcome is a gain).
+
+    Each is the sum from its own end where that sum is at most 1/2, and 1 minus the sum from
+    the other end above it. Why: TK92's ``w`` has infinite slope at 1, so a sum that should be 1
+    but rounds to 1 - 1e-16 (ten probabilities of 0.1) would be off by 1e-8 after weighting.
+    """
+    zero = torch.zeros_like(q[..., :1])
+    below = q.cumsum(-1)  # P(X <= x_i)
+    above = q.flip(-1).cumsum(-1).flip(-1)  # P(X >= x_i)
+    below_excl = torch.cat([zero, below[..., :-1]], dim=-1)  # P(X < x_i)
+    above_excl = torch.cat([above[..., 1:], zero], dim=-1)  # P(X > x_i)
+    ge = torch.where(gain, torch.where(above <= 0.5, above, 1.0 - below_excl), 0.0)
+    le = torch.where(gain, 0.0, torch.where(below <= 0.5, below, 1.0 - above_excl))
+    gt = torch.cat([ge[..., 1:], zero], dim=-1)  # exact: P(X > x_i) = P(X >= x_{i+1})
+    lt = torch.cat([zero, le[..., :-1]], dim=-1)
+    return ge, gt, le, lt
 
 
 def decision_weights(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -> DecisionWeights:
@@ -192,13 +206,7 @@ def cpt_value_batched(
     qs = q.gather(-1, order)
     z = xs - params.ref if has_ref(params) else xs
     gain = z >= 0
-    zero = torch.zeros_like(qs)
-    # Gains: suffix sums P(X >= x_i) of the gain probabilities; P(X > x_i) is the next one.
-    ge = torch.where(gain, qs, zero).flip(-1).cumsum(-1).flip(-1)
-    gt = torch.cat([ge[..., 1:], zero[..., :1]], dim=-1)
-    # Losses: prefix sums P(X <= x_j); P(X < x_j) is the previous one.
-    le = torch.where(gain, zero, qs).cumsum(-1)
-    lt = torch.cat([zero[..., :1], le[..., :-1]], dim=-1)
+    ge, gt, le, lt = _rank_probs(qs, gain)
     pi = torch.where(
         gain,
         weight_gain(ge, params) - weight_gain(gt, params),
