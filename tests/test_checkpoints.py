@@ -211,6 +211,20 @@ def test_buffer_state_holds_filled_rows_only_and_restores_sampling_exactly(steps
             assert torch.equal(getattr(a, field), getattr(b, field)), field
 
 
+def test_newest_obs_are_the_rows_written_last_across_the_wrap():
+    S, E, N, D, A = 2, 3, 2, 4, 1
+    buf = ReplayBuffer(S, 10, N, D, A)
+    z = torch.zeros(S, E, dtype=torch.bool)
+    for t in range(5):  # 15 rows into 10: the last two steps wrap round the end
+        obs = torch.full((S, E, N, D), float(t))
+        buf.add(obs, torch.zeros(S, E, N, A), torch.zeros(S, E, N), obs, z, z, z.long())
+    newest = buf.newest_obs(6)
+    assert newest.shape == (S, 6, N, D)
+    assert newest[:, :3].eq(3.0).all() and newest[:, 3:].eq(4.0).all()
+    with pytest.raises(ValueError, match="newest 11 rows of 10"):
+        buf.newest_obs(11)
+
+
 # ------------------------------------------------------------------------ exact resume
 def _rows(path: Path) -> list[dict]:
     with open(path) as f:
@@ -240,7 +254,7 @@ def test_kill_9_at_a_random_point_then_resume_is_exact(tmp_path):
     cmd = [sys.executable, "-m", "cptmarl.cli", "train", "--config", str(cfg_file)]
     proc = subprocess.Popen([*cmd, "--out", str(run), "--quiet"], env=env)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 180  # generous: a loaded machine starts torch slowly
         while _iterations_done(run / "metrics.csv", len(seeds)) < kill_after:
             assert proc.poll() is None and time.monotonic() < deadline, where
             time.sleep(0.002)

@@ -443,8 +443,9 @@ def test_the_saved_policy_is_the_average(tmp_path):
     assert not torch.equal(policy["actor"]["weights.0"], state["learner"]["actor"]["weights.0"])
 
 
-def test_resume_keeps_the_average_exact(tmp_path, monkeypatch):
-    c = tiny(iterations=5, average_actor_from=0.2, checkpoint_every=2)
+@pytest.mark.parametrize("of", ["weights", "actions"])
+def test_resume_keeps_the_average_exact(tmp_path, monkeypatch, of):
+    c = tiny(iterations=5, average_actor_from=0.2, checkpoint_every=2, average_actor_of=of)
     train(c, tmp_path / "full", progress=False)
     train_interrupted(c, tmp_path / "cut", monkeypatch, at_call=4)
     train(c, tmp_path / "cut", resume=True, progress=False)
@@ -453,6 +454,47 @@ def test_resume_keeps_the_average_exact(tmp_path, monkeypatch):
     a = load_checkpoint(latest_policy(tmp_path / "full"), "cpu")["actor"]
     b = load_checkpoint(latest_policy(tmp_path / "cut"), "cpu")["actor"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_the_saved_policy_is_fitted_to_the_recorded_actions(tmp_path):
+    from cptmarl.agents.policy_average import fit_action_average
+    from cptmarl.training.io import latest_policy, load_checkpoint
+
+    c = tiny(iterations=4, average_actor_from=0.5, average_actor_of="actions", seeds=[0, 1])
+    train(c, tmp_path / "run", progress=False)
+    policy = load_checkpoint(latest_policy(tmp_path / "run"), "cpu")
+    t = Trainer(c)
+    t.load_state_dict(load_checkpoint(tmp_path / "run/checkpoints/last.pt", "cpu"))
+    learner = t.setup.learner
+    obs, actions = learner.action_record.tensors()
+    # 2 averaged iterations x 24 rows (3 envs x 8 steps), per actor group (2 seeds x 3 agents)
+    assert obs.shape == (6, 48, learner.D) and actions.shape == (6, 48, learner.A)
+    refit = fit_action_average(learner.average_actor, obs, actions)
+    assert all(torch.equal(policy["actor"][k], v) for k, v in refit.state_dict().items())
+    weights = load_checkpoint(tmp_path / "run/checkpoints/last.pt", "cpu")["learner"]
+    assert not torch.equal(policy["actor"]["weights.0"], weights["average_actor"]["weights.0"])
+
+
+def test_the_action_record_is_bounded(monkeypatch):
+    import cptmarl.training.runner as runner
+
+    monkeypatch.setattr(runner, "RECORD_ROWS", 30)  # 3 averaged iterations: 10 rows each
+    t = Trainer(tiny(iterations=6, average_actor_from=0.5, average_actor_of="actions"))
+    for _ in range(6):
+        t.run_iteration()
+    obs, _ = t.setup.learner.action_record.tensors()
+    assert obs.shape[1] == 30
+
+
+@pytest.mark.parametrize("value", ["outputs", None, 1])
+def test_average_actor_of_must_be_named(value):
+    with pytest.raises(UserError, match="average_actor_of must be one of weights, actions"):
+        tiny(average_actor_of=value, average_actor_from=0.5)
+
+
+def test_an_action_average_needs_its_start():
+    with pytest.raises(UserError, match="average_actor_of: actions needs average_actor_from"):
+        tiny(average_actor_of="actions")
 
 
 @pytest.mark.parametrize("value", [1.0, -0.1, "half", True])

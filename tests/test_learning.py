@@ -109,7 +109,7 @@ def test_trained_spread_team_beats_a_random_policy(tmp_path):
 #: Margins of the slow theory tests, in bid units (v_max = 100), from the 5-seed preset runs of
 #: the theory reproduction (docs/theory-checks/): see each test's docstring.
 T2_BR_MARGIN = 1.5
-T3_EQ_MARGIN = 3.0
+T3_EQ_MARGIN = 2.5
 
 
 def _theory_distance(run_dir, preset: str):
@@ -161,13 +161,13 @@ def test_cpt_bidder_learns_its_best_response_not_bayes_nash(tmp_path):
 def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
     """T3 with the preset's budget on two of its seeds: two TK92 bidders in self-play.
 
-    The symmetric CPT equilibrium lies 1.3-6.7 below v/2 on v in [10, 90]. Measured over seeds
-    0-4 with this config (160 iterations, the actors' average over the second half; the theory
-    reproduction), mean |bid - b(v)| per bidder: 0.98/1.27, 2.50/1.75, 1.34/1.13, 2.61/1.13,
-    1.28/2.07; mean |bid - v/2| 4.99/4.86, 3.07/5.16, 5.87/4.97, 2.60/5.30, 4.84/6.03. T3 is
-    inconclusive there (1.96% [1.47, 2.46]%, tolerance 2%), so this asserts what every seed
-    shows, both bidders within T3_EQ_MARGIN (3) of b(v), and that on average they are closer to
-    b(v) than to v/2, on seeds 0-1 (about 7 minutes: marked slow).
+    The symmetric CPT equilibrium lies 1.3-6.7 below v/2 on v in [10, 90]. Measured with this
+    config (160 iterations, the average of the actors' actions over the second half), mean
+    |bid - b(v)| per bidder on seeds 0-4 (the theory reproduction): 1.52/1.16, 1.57/0.92,
+    1.13/1.44, 1.36/0.94, 2.30/0.95; on seeds 5-9: 2.17/1.26, 1.52/1.11, 0.81/1.61, 1.47/0.86,
+    1.34/0.83. Mean |bid - v/2| was 4.2-7.1 in every case. This asserts what all ten seeds show,
+    both bidders within T3_EQ_MARGIN (2.5) of b(v), and that on average they are closer to b(v)
+    than to v/2, on seeds 0-1 (about 7 minutes: marked slow).
     """
     seeds = [0, 1]
     run = _train_theory(tmp_path, "theory-sym-cpt", seeds)

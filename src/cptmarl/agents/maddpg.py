@@ -31,6 +31,7 @@ import torch
 from cptmarl.agents.adaptive import AdaptiveParams
 from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_state
 from cptmarl.agents.networks import StackedMLP, groupwise_clip_, polyak_update
+from cptmarl.agents.policy_average import ActionRecord, fit_action_average
 from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
 from cptmarl.errors import TrainingError
@@ -170,6 +171,10 @@ class CPTMADDPG:
         # add_to_average); None until the first.
         self.average_actor: StackedMLP | None = None
         self.n_averaged = 0
+        # The actors' actions on each averaged iteration's observations (add_to_average with
+        # obs), and the network fitted to them (policy_actor), None until asked for.
+        self.action_record = ActionRecord()
+        self._fitted_average: StackedMLP | None = None
         self._compiled_once = False  # spec.compile: the first update has compiled
         self.adaptive: AdaptiveParams | None = None
         if spec.variant == "dynamic":
@@ -458,15 +463,23 @@ class CPTMADDPG:
 
     # ----------------------------------------------------------------------------- averaging
     @torch.no_grad()
-    def add_to_average(self) -> None:
-        """Add the actors' current weights to their running uniform average.
+    def add_to_average(self, obs: torch.Tensor | None = None) -> None:
+        """Add the actors' current weights to their running uniform average, and with ``obs``
+        (padded observations ``[S, N, B, D]``) record their noise-free actions there too.
 
         Why: in self-play the learners' bid functions keep circling the equilibrium instead of
         settling on it (each critic chases the other's last bids), and the time average of
         such dynamics lies far closer to the equilibrium than the last iterate does
         (docs/learner.md). Rollouts keep using the online actors; the average is the policy
-        that is saved for evaluation (``policy_actor``).
+        that is saved for evaluation (``policy_actor``): the weight average, or, where actions
+        were recorded, a network fitted to the recorded actions (``agents.policy_average``).
         """
+        if obs is not None:
+            B, D = obs.shape[2:]
+            x = obs if self.net_index is None else obs.index_select(1, self.net_index)
+            x = x.reshape(self.G, B, D)
+            self.action_record.add(x, self.actor(x))
+        self._fitted_average = None
         if self.average_actor is None:
             self.average_actor = copy.deepcopy(self.actor).requires_grad_(False)
             self.n_averaged = 1
@@ -476,8 +489,18 @@ class CPTMADDPG:
 
     @property
     def policy_actor(self) -> StackedMLP:
-        """The actors a run's policy is: their average where one was kept, else the online ones."""
-        return self.actor if self.average_actor is None else self.average_actor
+        """The actors a run's policy is: the fit to their recorded actions where actions were
+        recorded, else their weight average where one was kept, else the online ones."""
+        if self.average_actor is None:
+            return self.actor
+        if not len(self.action_record):
+            return self.average_actor
+        if self._fitted_average is None:  # fitted once per averaged iteration, on demand
+            with torch.enable_grad():
+                self._fitted_average = fit_action_average(
+                    self.average_actor, *self.action_record.tensors()
+                )
+        return self._fitted_average
 
     # ----------------------------------------------------------------------------- state
     def state_dict(self) -> dict:
@@ -495,6 +518,8 @@ class CPTMADDPG:
         if self.average_actor is not None:
             state["average_actor"] = self.average_actor.state_dict()
             state["n_averaged"] = self.n_averaged
+        if len(self.action_record):
+            state["action_record"] = self.action_record.state_dict()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -512,3 +537,7 @@ class CPTMADDPG:
             self.average_actor = copy.deepcopy(self.actor).requires_grad_(False)
             self.average_actor.load_state_dict(state["average_actor"])
             self.n_averaged = int(state["n_averaged"])
+        self.action_record = ActionRecord()
+        self._fitted_average = None
+        if "action_record" in state:
+            self.action_record.load_state_dict(state["action_record"], self.device)

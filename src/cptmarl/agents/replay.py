@@ -116,6 +116,13 @@ class ReplayBuffer:
             episode_return=self.episode_table[s, ids],
         )
 
+    def newest_obs(self, n: int) -> torch.Tensor:
+        """The observations ``[S, n, N, D]`` of the ``n`` rows written last, oldest first."""
+        if not 0 < n <= self.size:
+            raise ValueError(f"asked for the newest {n} rows of {self.size}")
+        rows = (self.pos - n + torch.arange(n, device=self.device)) % self.capacity
+        return self.obs[:, rows]
+
     # Checkpointing: only the filled rows travel, each field as one compact CPU tensor.
     _FIELDS = ("obs", "next_obs", "actions", "rewards", "terminated", "episode_end", "episode_id")
 

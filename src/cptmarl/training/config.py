@@ -23,6 +23,7 @@ VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
 CRITIC_INPUTS = ("own", "central")
 DISTRIBUTIONS = ("quantile", "mixture")
 MIXTURE_LOSSES = ("crps", "unit_mass")
+AVERAGE_OF = ("weights", "actions")
 #: Keys a preset may carry that describe it rather than configure training.
 PRESET_META_KEYS = ("name", "description", "paper_ref", "provenance", "base", "experiment")
 
@@ -72,6 +73,11 @@ class TrainConfig:
     #: evaluate and fixed-policy agents use); None: the last actors. For self-play, whose
     #: learners circle an equilibrium (docs/learner.md).
     average_actor_from: float | None = None
+    #: what that average is of: ``weights`` (one network, the running mean of the weights) or
+    #: ``actions`` (each averaged iteration's actions on its own observations are recorded, and
+    #: the policy is a network fitted to them, as NFSP's average policy; closer to the mean of
+    #: the iterates' actions than the weight average, docs/learner.md)
+    average_actor_of: str = "weights"
     sigma_start: float = 0.9
     sigma_end: float = 0.1
     nu: float = 1.0
@@ -305,6 +311,15 @@ def validate(c: TrainConfig) -> None:
         or (_is_real(c.average_actor_from) and 0 <= c.average_actor_from < 1),
         f"average_actor_from must be null (off) or a fraction in [0, 1), "
         f"got {c.average_actor_from!r}",
+    )
+    _check(
+        c.average_actor_of in AVERAGE_OF,
+        f"average_actor_of must be one of {', '.join(AVERAGE_OF)}, got {c.average_actor_of!r}",
+    )
+    _check(
+        c.average_actor_of == "weights" or c.average_actor_from is not None,
+        f"average_actor_of: {c.average_actor_of} needs average_actor_from (the fraction of the "
+        "run after which the actors are averaged, e.g. 0.5)",
     )
     for name in ("tensorboard", "compile"):
         _check(

@@ -41,6 +41,9 @@ from cptmarl.training.seed_envs import SeedEnvs
 
 CHECKPOINT = "checkpoints/last.pt"
 FINISHED = "finished.json"
+#: ``average_actor_of: actions``: rows of observations recorded per seed over all averaged
+#: iterations (spread evenly over them); bounds the record in memory and in checkpoints.
+RECORD_ROWS = 2**15
 
 # Streams of randomness, one generator each per seed (offsets keep them apart).
 _INIT, _NOISE, _REPLAY, _ENV = 0, 1, 2, 3
@@ -227,12 +230,26 @@ class Trainer:
         t1 = time.perf_counter()
         stats = self._updates(it)
         if averaging_due(self.config, it):
-            self.setup.learner.add_to_average()
+            self.setup.learner.add_to_average(self._recorded_obs())
         update_s = time.perf_counter() - t1
         rows = self._rows(it, sigma, rollout, stats, rollout_s, update_s)
         self.iteration += 1
         self.rows.extend(rows)
         return rows
+
+    def _recorded_obs(self) -> torch.Tensor | None:
+        """For ``average_actor_of: actions``: observations ``[S, N, B, D]`` evenly spaced over
+        the rows this iteration collected, at most ``RECORD_ROWS`` over the averaged
+        iterations, so that the record stays a bounded size; None for a weight average."""
+        cfg = self.config
+        if cfg.average_actor_of != "actions":
+            return None
+        window = cfg.iterations - math.floor(cfg.average_actor_from * cfg.iterations)
+        collected = self.E * cfg.steps_per_iteration
+        obs = self.buffer.newest_obs(min(collected, self.buffer.capacity))
+        keep = max(1, min(obs.shape[1], RECORD_ROWS // max(1, window)))
+        rows = torch.linspace(0, obs.shape[1] - 1, keep, device=obs.device).round().long()
+        return obs[:, rows].transpose(1, 2)  # [S, B, N, D] -> [S, N, B, D]
 
     def _rollout(self, it: int, sigma: float) -> Rollout:
         """``steps_per_iteration`` noisy steps of every seed's envs, stored in the buffer."""

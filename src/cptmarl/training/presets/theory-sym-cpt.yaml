@@ -5,7 +5,7 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig8 (ours)
   source: cptmarl theory check T3; the theoretical curve is computed by cptmarl.theory
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), both bidders learn, critic on own value and bid; the policy is the average of the actors over iterations 80-159 (average_actor_from: 0.5)'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), both bidders learn, critic on own value and bid; the policy is a network fitted to the actors'' actions over iterations 80-159 (average_actor_from: 0.5, average_actor_of: actions)'}
 env: auction
 env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
 variant: distributional
@@ -15,9 +15,10 @@ distribution: mixture
 n_atoms: 8
 preact_limit: 2.0
 iterations: 160
-# self-play: the learners circle the equilibrium; the run's policy is their average over
-# its second half (docs/learner.md, "Self-play")
+# self-play: the learners circle the equilibrium; the run's policy is the average of their
+# actions over its second half, fitted as one network (docs/learner.md, "Self-play")
 average_actor_from: 0.5
+average_actor_of: actions
 num_envs: 64
 steps_per_iteration: 8
 updates_per_iteration: 100

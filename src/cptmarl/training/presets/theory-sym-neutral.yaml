@@ -15,9 +15,10 @@ distribution: mixture
 n_atoms: 8
 preact_limit: 2.0
 iterations: 160
-# self-play: the learners circle the equilibrium; the run's policy is their average over
-# its second half (docs/learner.md, "Self-play")
+# self-play: the learners circle the equilibrium; the run's policy is the average of their
+# actions over its second half, fitted as one network (docs/learner.md, "Self-play")
 average_actor_from: 0.5
+average_actor_of: actions
 num_envs: 64
 steps_per_iteration: 8
 updates_per_iteration: 100
