@@ -34,6 +34,7 @@ hidden:
 actor_warmup: 0
 preact_limit: 2.0
 average_actor_from: 0.5
+average_actor_of: actions
 sigma_start: 0.3
 sigma_end: 0.05
 nu: 1.0
