@@ -402,3 +402,25 @@ def test_eta_prices_the_work_left_not_the_number_of_runs():
     progress = rp.Progress([short, long], 1, lines.append)
     progress.finished(short, rp.RunRecord("short", Path("short"), "trained", train_s=60.0))
     assert lines[-1] == "[1/2] done short (60 s); about 9.0 min to go"  # 9 x the work, 1 job
+
+
+def test_eta_of_a_started_run_is_its_own_pace(tmp_path):
+    """A run already under way is priced at its own seconds per iteration, not at the others'
+    (the distributional auction arm costs 3x a cpt one of the same run_work)."""
+
+    def task(name, iterations):
+        mapping = {"env": "auction", "iterations": iterations, "seeds": [0, 1]}
+        return rp._Task(name, tmp_path / name, mapping, False, False, 1, None)
+
+    short, slow, queued = task("short", 10), task("slow", 90), task("queued", 10)
+    (tmp_path / "slow").mkdir()
+    walls = enumerate((9, 11))  # two iterations done, two seeds each
+    rows = ["iteration,seed,wall_s"] + [f"{i},{s},{w}" for i, w in walls for s in (0, 1)]
+    (tmp_path / "slow/metrics.csv").write_text("\n".join(rows) + "\n")
+    assert rp.seconds_to_finish(slow) == pytest.approx(88 * 10.0)
+    assert rp.seconds_to_finish(queued) is None
+    lines = []
+    progress = rp.Progress([short, slow, queued], 2, lines.append)
+    progress.finished(short, rp.RunRecord("short", tmp_path / "short", "trained", train_s=60.0))
+    # slow: 880 s at its own pace; queued: the work of short, 60 s; two at a time
+    assert lines[-1] == "[1/3] done short (60 s); about 7.8 min to go"

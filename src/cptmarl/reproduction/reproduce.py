@@ -19,6 +19,7 @@ imported when first needed.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -223,35 +224,54 @@ def run_work(mapping: dict) -> float:
     return float(c.iterations * len(c.seeds) * per_iteration)
 
 
+def seconds_to_finish(task: _Task) -> float | None:
+    """Seconds a started run still needs at its own pace so far: the iterations left times the
+    mean wall time of those in its ``metrics.csv`` (None before its first iteration)."""
+    try:
+        with open(task.run_dir / "metrics.csv", newline="", encoding="utf-8") as f:
+            walls = {int(r["iteration"]): float(r["wall_s"]) for r in csv.DictReader(f)}
+    except (OSError, KeyError, ValueError, csv.Error):
+        return None
+    iterations = task.mapping.get("iterations")
+    if not walls or not isinstance(iterations, int):
+        return None
+    return max(0, iterations - len(walls)) * sum(walls.values()) / len(walls)
+
+
 class Progress:
     """One line per finished run: its time and a rough ETA for the rest.
 
-    The ETA prices the work left (:func:`run_work`) at the seconds per unit of work the finished
-    runs took, ``jobs`` runs at a time; kept (already finished) runs cost nothing.
+    The ETA adds up, for every run not done yet, the time it still needs: a started run at its
+    own pace so far (:func:`seconds_to_finish`; runs differ several-fold in cost per unit of
+    :func:`run_work`, e.g. quantile critics), any other run its work priced at the seconds per
+    unit of work the finished runs took. That total is shared by ``jobs`` runs at a time;
+    kept (already finished) runs cost nothing.
     """
 
     def __init__(self, tasks: list[_Task], jobs: int, log: Callable[[str], None]) -> None:
         self.n, self.jobs, self.log = len(tasks), max(1, jobs), log
-        self.to_train = sum(not t.finished for t in tasks)
-        self.work_left = sum(run_work(t.mapping) for t in tasks if not t.finished)
-        self.done = self.trained = 0
+        self.left = [t for t in tasks if not t.finished]
+        self.done = 0
         self.train_s = self.work_done = 0.0
 
     def finished(self, task: _Task, rec: RunRecord) -> None:
         self.done += 1
         seconds = rec.train_s + rec.eval_s
         if not task.finished:
-            self.trained += 1
+            self.left = [t for t in self.left if t is not task]
             self.train_s += seconds
-            work = run_work(task.mapping)
-            self.work_done += work
-            self.work_left -= work
-        left = self.to_train - self.trained
+            self.work_done += run_work(task.mapping)
+        rate = self.train_s / self.work_done if self.work_done > 0 else None
+        need = 0.0
+        for t in self.left:
+            own = seconds_to_finish(t)
+            if own is None and rate is None:
+                need = math.nan  # nothing to price it with yet
+                break
+            need += own if own is not None else run_work(t.mapping) * rate
         eta = ""
-        if left and self.trained and self.work_done > 0:
-            rate = self.train_s / self.work_done  # seconds per unit of work
-            parallel = min(self.jobs, left)
-            eta = f"; about {_minutes(max(0.0, self.work_left) * rate / parallel)} to go"
+        if self.left and math.isfinite(need):
+            eta = f"; about {_minutes(need / min(self.jobs, len(self.left)))} to go"
         took = "kept" if task.finished else f"{_minutes(seconds)}"
         self.log(f"[{self.done}/{self.n}] done {task.preset} ({took}){eta}")
 
