@@ -29,6 +29,8 @@ hidden:
 - 256
 actor_warmup: 0
 preact_limit: 2.0
+average_actor_from: 0.5
+average_actor_of: actions
 sigma_start: 0.3
 sigma_end: 0.05
 nu: 1.0
@@ -57,3 +59,4 @@ device: cpu
 threads: 1
 checkpoint_every: 10
 tensorboard: false
+compile: false
