@@ -136,11 +136,17 @@ def sigma_at(config: TrainConfig, iteration: int) -> float:
     return config.sigma_start + (config.sigma_end - config.sigma_start) * min(1.0, frac)
 
 
-def averaging_due(config: TrainConfig, iteration: int) -> bool:
-    """Whether the actors after ``iteration`` (0-based) join their average: from
-    ``floor(average_actor_from * iterations)`` on."""
+def averaging_start(config: TrainConfig) -> int | None:
+    """The first iteration (0-based) whose actors join their average,
+    ``floor(average_actor_from * iterations)``; None without averaging."""
     start = config.average_actor_from
-    return start is not None and iteration >= math.floor(start * config.iterations)
+    return None if start is None else math.floor(start * config.iterations)
+
+
+def averaging_due(config: TrainConfig, iteration: int) -> bool:
+    """Whether the actors after ``iteration`` (0-based) join their average."""
+    start = averaging_start(config)
+    return start is not None and iteration >= start
 
 
 def adaptive_due(config: TrainConfig, iteration: int) -> bool:
@@ -244,7 +250,7 @@ class Trainer:
         cfg = self.config
         if cfg.average_actor_of != "actions":
             return None
-        window = cfg.iterations - math.floor(cfg.average_actor_from * cfg.iterations)
+        window = cfg.iterations - averaging_start(cfg)
         collected = self.E * cfg.steps_per_iteration
         obs = self.buffer.newest_obs(min(collected, self.buffer.capacity))
         keep = max(1, min(obs.shape[1], RECORD_ROWS // max(1, window)))
