@@ -94,16 +94,13 @@ def _merge(x: torch.Tensor, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
 
 def _weights(ux: torch.Tensor, uq: torch.Tensor, params: CPTParams) -> torch.Tensor:
     gain = (ux - params.ref if has_ref(params) else ux) >= 0
-    ge, gt, le, lt = _rank_probs(uq, gain)
-    pi_gain = weight_gain(ge, params) - weight_gain(gt, params)
-    pi_loss = weight_loss(le, params) - weight_loss(lt, params)
-    return torch.where(gain, pi_gain, pi_loss)
+    return _sorted_decision_weights(uq, gain, params)
 
 
-def _rank_probs(q: torch.Tensor, gain: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """``P(X >= x_i)``, ``P(X > x_i)`` (gains) and ``P(X <= x_i)``, ``P(X < x_i)`` (losses) of
-    outcomes sorted along the last dim, with probabilities ``q`` that sum to 1; zero where they
-    do not apply (``gain``: the outcome is a gain).
+def _rank_probs(q: torch.Tensor, gain: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """``P(X >= x_i)`` (gains) and ``P(X <= x_i)`` (losses) of outcomes sorted along the last
+    dim, with probabilities ``q`` that sum to 1; zero where they do not apply (``gain``: the
+    outcome is a gain).
 
     Each is the sum from its own end where that sum is at most 1/2, and 1 minus the sum from
     the other end above it. Why: TK92's ``w`` has infinite slope at 1, so a sum that should be 1
@@ -116,9 +113,26 @@ def _rank_probs(q: torch.Tensor, gain: torch.Tensor) -> tuple[torch.Tensor, ...]
     above_excl = torch.cat([above[..., 1:], zero], dim=-1)  # P(X > x_i)
     ge = torch.where(gain, torch.where(above <= 0.5, above, 1.0 - below_excl), 0.0)
     le = torch.where(gain, 0.0, torch.where(below <= 0.5, below, 1.0 - above_excl))
-    gt = torch.cat([ge[..., 1:], zero], dim=-1)  # exact: P(X > x_i) = P(X >= x_{i+1})
-    lt = torch.cat([zero, le[..., :-1]], dim=-1)
-    return ge, gt, le, lt
+    return ge, le
+
+
+def _sorted_decision_weights(
+    q: torch.Tensor, gain: torch.Tensor, params: CPTParams
+) -> torch.Tensor:
+    """Decision weights ``[..., m]`` of outcomes sorted along the last dim (see
+    :func:`_rank_probs`): ``w+(P(X >= x_i)) - w+(P(X > x_i))`` for gains and
+    ``w-(P(X <= x_i)) - w-(P(X < x_i))`` for losses.
+
+    ``P(X > x_i) = P(X >= x_{i+1})`` and ``P(X < x_i) = P(X <= x_{i-1})``, and ``w(0) = 0``
+    exactly, so each weighting runs once and the strict terms are its shifted values (half
+    the elementwise work, the same numbers).
+    """
+    ge, le = _rank_probs(q, gain)
+    w_ge, w_le = weight_gain(ge, params), weight_loss(le, params)
+    zero = torch.zeros_like(w_ge[..., :1])
+    w_gt = torch.cat([w_ge[..., 1:], zero], dim=-1)
+    w_lt = torch.cat([zero, w_le[..., :-1]], dim=-1)
+    return torch.where(gain, w_ge - w_gt, w_le - w_lt)
 
 
 def decision_weights(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -> DecisionWeights:
@@ -206,10 +220,5 @@ def cpt_value_batched(
     qs = q.gather(-1, order)
     z = xs - params.ref if has_ref(params) else xs
     gain = z >= 0
-    ge, gt, le, lt = _rank_probs(qs, gain)
-    pi = torch.where(
-        gain,
-        weight_gain(ge, params) - weight_gain(gt, params),
-        weight_loss(le, params) - weight_loss(lt, params),
-    )
+    pi = _sorted_decision_weights(qs, gain, params)
     return (pi * utility(xs, params, eps=eps)).sum(-1)
