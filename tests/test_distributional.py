@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from cptmarl.agents.distributional import (
+    atom_probs,
     atoms_value,
     mixture_crps,
     mixture_unit_mass_surrogate,
@@ -121,6 +122,18 @@ def test_mixture_crps_recovers_a_two_point_distribution():
     assert float(p[z > 12.5].sum()) == pytest.approx(0.3, abs=0.02)
     assert float((p * z).sum()) == pytest.approx(7.5, abs=0.3)
     assert float((p * (z - 25.0 * (z > 12.5)).abs()).sum()) < 0.5  # mass sits on 0 and 25
+
+
+def test_atom_probs_is_the_softmax_in_value_and_gradient():
+    g = torch.Generator().manual_seed(3)
+    # large logits too: the max is subtracted, so nothing overflows
+    logits = (torch.randn(2, 5, 8, generator=g, dtype=torch.float64) * 30).requires_grad_()
+    weights = torch.randn(2, 5, 8, generator=g, dtype=torch.float64)
+    ours = atom_probs(logits)
+    torch.testing.assert_close(ours, logits.softmax(-1), rtol=1e-12, atol=1e-15)
+    (grad_ours,) = torch.autograd.grad((ours * weights).sum(), logits)
+    (grad_torch,) = torch.autograd.grad((logits.softmax(-1) * weights).sum(), logits)
+    torch.testing.assert_close(grad_ours, grad_torch, rtol=1e-10, atol=1e-13)
 
 
 def test_unit_mass_steps_are_crps_descent_directions_with_the_mass_divided_out():

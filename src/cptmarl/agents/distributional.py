@@ -113,6 +113,18 @@ class _QuantileHuber(torch.autograd.Function):
         return -grad_loss.unsqueeze(-1) * factor / ctx.kappa, None, None, None
 
 
+def atom_probs(logits: torch.Tensor) -> torch.Tensor:
+    """A mixture critic's atom probabilities ``[..., K]``: the softmax of its logits over the
+    last dim.
+
+    Written out because torch's CPU softmax over a short last dim (K = 8) costs about 3x these
+    three kernels, and an update takes three. The subtracted max is a constant to autograd:
+    the softmax does not depend on it, so its true gradient through the max is zero.
+    """
+    e = (logits - logits.detach().amax(-1, keepdim=True)).exp()
+    return e / e.sum(-1, keepdim=True)
+
+
 def mixture_crps(
     locs: torch.Tensor, probs: torch.Tensor, target_locs: torch.Tensor, target_probs: torch.Tensor
 ) -> torch.Tensor:
@@ -160,7 +172,7 @@ def mixture_unit_mass_surrogate(
     and the fixed points with every ``p_k > 0`` are the CRPS's.
     """
     with torch.no_grad():
-        p, z = logits.softmax(-1), locs.detach()
+        p, z = atom_probs(logits), locs.detach()
         y, q = target_locs.detach(), target_probs.detach()
         to_target = z.unsqueeze(-1) - y.unsqueeze(-2)  # [..., K, K']
         to_self = z.unsqueeze(-1) - z.unsqueeze(-2)  # [..., K, K]
@@ -233,7 +245,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
 
     def _dist(self, critic, obs, own, others):
         """``(atoms, logits)`` ``[S, L, B, K]`` each; logits is None for quantile critics (their
-        atoms are equally likely); a mixture's probabilities are ``logits.softmax(-1)``."""
+        atoms are equally likely); a mixture's probabilities are ``atom_probs(logits)``."""
         out = self._atoms(critic, obs, own, others)
         if self.spec.distribution == "quantile":
             return out, None
@@ -290,7 +302,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             rewards = self._learners(batch.rewards.transpose(1, 2)).unsqueeze(-1)  # [S, L, B, 1]
             not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
             target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
-            q_next = None if logits_next is None else logits_next.softmax(-1)
+            q_next = None if logits_next is None else atom_probs(logits_next)
 
         def critic_objective(critic):
             z, logits = self._dist(critic, obs, actions, actions)
@@ -300,9 +312,9 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             if spec.mixture_loss == "unit_mass":
                 step = mixture_unit_mass_surrogate(z, logits, target, q_next).mean(-1)
                 with torch.no_grad():  # what is logged: the CRPS itself
-                    crps = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
+                    crps = mixture_crps(z, atom_probs(logits), target, q_next).mean(-1)
                 return step, crps
-            loss = mixture_crps(z, logits.softmax(-1), target, q_next).mean(-1)
+            loss = mixture_crps(z, atom_probs(logits), target, q_next).mean(-1)
             return loss, loss
 
         critic_loss = self._step(self.critic, self.critic_opt, critic_objective, adam, "critic")
@@ -317,7 +329,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             if logits_pi is None:
                 value = atoms_value(z_pi, params, is_cpt)
             else:
-                value = mixture_value(z_pi, logits_pi.softmax(-1), params, is_cpt)
+                value = mixture_value(z_pi, atom_probs(logits_pi), params, is_cpt)
             loss = -value.mean(-1) + self._saturation(pre)  # [S, L]
             return loss, (loss, value)
 
