@@ -116,4 +116,4 @@ def test_a_failing_compile_is_a_one_line_error(tmp_path, capsys, monkeypatch):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1, err
     assert "compile: true failed while compiling the update" in err[0]
-    assert "no working C++ compiler" in err[0] and "without --compile" in err[0]
+    assert "no working C++ compiler" in err[0] and "compile: false" in err[0]

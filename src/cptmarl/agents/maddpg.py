@@ -296,7 +296,7 @@ class CPTMADDPG:
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
             raise TrainingError(
                 f"compile: true failed while compiling the update ({type(exc).__name__}: "
-                f"{first}); train without --compile (compile: false)"
+                f"{first}); train with compile: false (--set compile=false)"
             ) from exc
         self._compiled_once = True
         return out

@@ -107,7 +107,14 @@ PROFILES: dict[str, dict[str, Any]] = {
             "dynamic": {"iterations": 80, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
             "auction": {"iterations": 80},
             # theory presets carry budgets of their own; "all" does not apply to them
-            "theory": {"iterations": 40, "updates_per_iteration": 25, "hidden": [128, 128]},
+            # short runs do not earn back a compile (10-40 s); one thread per run, 2 jobs at once
+            "theory": {
+                "iterations": 40,
+                "updates_per_iteration": 25,
+                "hidden": [128, 128],
+                "compile": False,
+                "threads": 1,
+            },
         },
     },
     "tiny": {
@@ -138,6 +145,8 @@ PROFILES: dict[str, dict[str, Any]] = {
                 "hidden": [16, 16],
                 "n_quantiles": 8,
                 "checkpoint_every": 1,
+                "compile": False,
+                "threads": 1,
             },
         },
     },
