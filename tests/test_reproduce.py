@@ -424,3 +424,67 @@ def test_eta_of_a_started_run_is_its_own_pace(tmp_path):
     progress.finished(short, rp.RunRecord("short", tmp_path / "short", "trained", train_s=60.0))
     # slow: 880 s at its own pace; queued: the work of short, 60 s; two at a time
     assert lines[-1] == "[1/3] done short (60 s); about 7.8 min to go"
+
+
+def test_runs_side_by_side_share_the_cores_and_a_resumed_run_keeps_its_threads(
+    tmp_path, monkeypatch
+):
+    """theory-sym-cpt asks for 2 threads: alone on 2 cores it gets them, beside another run
+    one; a run resumed under other --jobs keeps the count its config.yaml says it began with."""
+    threads = {}
+
+    class RecordingTrainer(FakeTrainer):
+        def __call__(self, config, run_dir, resume=False):
+            threads[Path(run_dir).name] = config.threads
+            return super().__call__(config, run_dir, resume)
+
+    monkeypatch.setattr(rp, "available_cores", lambda: 2)
+    # the jobs in this process, so that the trainer records them (the real pool spawns)
+    monkeypatch.setattr(
+        rp, "_run_parallel", lambda tasks, fns, jobs, log: [rp._run_task(t, *fns) for t in tasks]
+    )
+    _run(
+        tmp_path / "alone", profile="paper", seeds=2, only="fig8", jobs=1, train=RecordingTrainer()
+    )
+    assert threads["theory-sym-cpt"] == 2
+    _run(tmp_path / "pair", profile="paper", seeds=2, only="fig8", jobs=2, train=RecordingTrainer())
+    assert threads["theory-sym-cpt"] == 1
+
+    mapping = rp.run_mapping("theory-sym-cpt", "paper", 2)
+    config = rp._default_make_config(mapping)
+    run_dir = tmp_path / "started"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("threads: 2\n")
+    resumed = rp._Task("theory-sym-cpt", run_dir, mapping, False, True, 1, None, max_threads=1)
+    assert rp._with_threads(config, resumed).threads == 2
+    fresh = rp._Task("theory-sym-cpt", run_dir, mapping, False, False, 1, None, max_threads=1)
+    assert rp._with_threads(config, fresh).threads == 1
+
+
+def test_parallel_runs_start_longest_first(tmp_path, monkeypatch):
+    """With 2 jobs the longest runs go first, so that none starts last and runs alone."""
+    import concurrent.futures as cf
+
+    submitted = []
+
+    class InlinePool:
+        def __init__(self, **kw):
+            pass
+
+        def submit(self, fn, task, *args):
+            submitted.append(task.preset)
+            fut = cf.Future()
+            fut.set_result(rp.RunRecord(task.preset, task.run_dir, "trained"))
+            return fut
+
+        def shutdown(self, **kw):
+            pass
+
+    def task(name, iterations, finished=False):
+        mapping = {"env": "auction", "iterations": iterations, "seeds": [0]}
+        return rp._Task(name, tmp_path / name, mapping, finished, False, 1, None)
+
+    monkeypatch.setattr(cf, "ProcessPoolExecutor", InlinePool)
+    tasks = [task("kept", 500, True), task("short", 10), task("long", 90), task("mid", 40)]
+    rp._run_parallel(tasks, (None, None, None), 2, lambda m: None)
+    assert submitted == ["long", "mid", "short", "kept"]  # kept runs cost nothing: last

@@ -37,8 +37,8 @@ def register(subparsers) -> None:
         "--jobs",
         type=whole_number,
         default=None,
-        help="runs trained at once, each in its own process with one torch thread (default: "
-        "the machine's cores); with --backend ray: at most this many trials at once (default: "
+        help="runs trained at once, each in its own process with at most cores/jobs torch "
+        "threads (default: the machine's cores); with --backend ray: at most this many trials at once (default: "
         "as many as the CPUs allow)",
     )
     parser.add_argument(

@@ -26,7 +26,7 @@ import os
 import platform
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, is_dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +34,7 @@ from cptmarl.errors import UserError
 from cptmarl.reproduction import stats
 from cptmarl.reproduction.profiles import EXPERIMENTS, PROFILES, RENDERED
 from cptmarl.training import presets as presets_mod
+from cptmarl.training import yamlio
 
 TrainFn = Callable[..., Any]
 EvaluateFn = Callable[..., Any]
@@ -177,6 +178,8 @@ class _Task:
     resume: bool
     episodes: int
     render: Path | None
+    #: most torch threads this run may use: the cores shared out among the runs trained at once
+    max_threads: int = 1
 
 
 def available_cores() -> int:
@@ -195,7 +198,7 @@ def _run_task(task: _Task, train_fn, evaluate_fn, make_config) -> RunRecord:
     """Train (unless finished) and evaluate (unless evaluated) one run."""
     rec = RunRecord(task.preset, task.run_dir, "kept")
     if not task.finished:
-        config = make_config(task.mapping)
+        config = _with_threads(make_config(task.mapping), task)
         rec.status = "resumed" if task.resume else "trained"
         t0 = time.perf_counter()
         train_fn(config, task.run_dir, resume=task.resume)
@@ -208,6 +211,25 @@ def _run_task(task: _Task, train_fn, evaluate_fn, make_config) -> RunRecord:
         rec.eval_s = time.perf_counter() - t0
     _accumulate_timing(task.run_dir, rec)
     return rec
+
+
+def _with_threads(config, task: _Task):
+    """``config`` with at most ``task.max_threads`` torch threads, so that runs trained side by
+    side do not oversubscribe the cores (a preset may ask for 2 to train alone in time).
+
+    A resumed run keeps the count it started with, which its ``config.yaml`` records: resume
+    checks the whole config, and another count could change float rounding.
+    """
+    if not is_dataclass(config) or not hasattr(config, "threads"):
+        return config  # a caller's own make_config: its configs are its business
+    threads = min(config.threads, task.max_threads)
+    saved = task.run_dir / "config.yaml"
+    if task.resume and saved.exists():
+        try:
+            threads = int(yamlio.load_path(saved).get("threads", threads))
+        except (OSError, AttributeError, TypeError, ValueError, *yamlio.LOAD_ERRORS):
+            pass  # a damaged config.yaml: the runner's own resume check reports it
+    return config if threads == config.threads else replace(config, threads=threads)
 
 
 def run_work(mapping: dict) -> float:
@@ -289,7 +311,9 @@ def _run_parallel(tasks: list[_Task], fns, jobs: int, log) -> list[RunRecord]:
     progress = Progress(tasks, jobs, log)
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
     try:
-        pending = {pool.submit(_run_task, t, *fns): t for t in tasks}
+        # the longest first (by run_work), so that no long run starts last and runs alone
+        order = sorted(tasks, key=lambda t: (not t.finished, run_work(t.mapping)), reverse=True)
+        pending = {pool.submit(_run_task, t, *fns): t for t in order}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
@@ -410,6 +434,10 @@ def reproduce(
         resume = not finished and run_dir.is_dir() and any(run_dir.iterdir())
         render = run_dir / "eval" / "frames" if preset in RENDERED else None
         tasks.append(_Task(preset, run_dir, mappings[preset], finished, resume, episodes, render))
+    # the cores shared out among the runs trained at once (a Ray trial asks for one CPU)
+    at_once = min(jobs, max(1, sum(not t.finished for t in tasks)))
+    for t in tasks:
+        t.max_threads = 1 if executor is not None else max(1, available_cores() // at_once)
     fns = (train_fn, evaluate_fn, make_config)
     try:
         if executor is not None:
