@@ -22,7 +22,7 @@ batch_size: 256
 buffer_size: 50000
 lr_actor: 3.0e-4
 lr_critic: 3.0e-4
-hidden: [128, 128]
+hidden: [256, 256]
 # one compiled graph per update and both cores: the 5-minute budget on 2 cores (docs/learner.md)
 compile: true
 threads: 2
