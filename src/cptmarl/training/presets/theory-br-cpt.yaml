@@ -5,7 +5,7 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig8 (ours)
   source: cptmarl theory check T2; the theoretical curve is computed by cptmarl.theory
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), critic on own value and bid; 2 bidders so every value wins often enough to identify its bid; the policy is a network fitted to the actor''s actions over iterations 50-99 (average_actor_from: 0.5, average_actor_of: actions)'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), critic on own value and bid; 2 bidders so every value wins often enough to identify its bid'}
 env: auction
 env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
 variant: distributional
@@ -15,10 +15,6 @@ distribution: mixture
 n_atoms: 8
 preact_limit: 2.0
 iterations: 100
-# a stationary problem, but the last actor still wanders with its critic; the policy is the
-# average of its actions over the second half (as in theory-br-cpt-ref10)
-average_actor_from: 0.5
-average_actor_of: actions
 num_envs: 64
 steps_per_iteration: 8
 updates_per_iteration: 100
