@@ -38,8 +38,8 @@ def register(subparsers) -> None:
         type=whole_number,
         default=None,
         help="runs trained at once, each in its own process with at most cores/jobs torch "
-        "threads (default: the machine's cores); with --backend ray: at most this many trials at once (default: "
-        "as many as the CPUs allow)",
+        "threads (default: the machine's cores); with --backend ray: at most this many trials "
+        "at once (default: as many as the CPUs allow)",
     )
     parser.add_argument(
         "--backend",
