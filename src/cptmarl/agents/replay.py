@@ -76,7 +76,10 @@ class ReplayBuffer:
         E = obs.shape[1]
         if self.capacity < E:
             raise ValueError(f"buffer capacity {self.capacity} is below one step's {E} rows")
-        rows = (self.pos + torch.arange(E, device=self.device)) % self.capacity
+        if self.pos + E <= self.capacity:  # no wrap: a slice copy, not a scatter
+            rows: slice | torch.Tensor = slice(self.pos, self.pos + E)
+        else:
+            rows = (self.pos + torch.arange(E, device=self.device)) % self.capacity
         self.obs[:, rows] = obs
         self.actions[:, rows] = actions
         self.rewards[:, rows] = rewards
