@@ -22,8 +22,8 @@ import torch
 from cptmarl.agents.networks import StackedMLP
 
 #: Regression settings of :func:`fit_action_average`. On the self-play presets the fitted bid
-#: functions lie 0.11-0.22% of v_max from the record's mean per 1-unit value bin, about the
-#: bins' own noise; 1000 steps gave 0.11-0.16% (docs/learner.md).
+#: functions lie 0.08-0.32% of v_max from the record's mean per 1-unit value bin, about the
+#: bins' own noise; 1000 steps gave 0.11-0.16% at 256 x 256 (docs/learner.md).
 FIT_STEPS = 200
 FIT_BATCH = 512
 FIT_LR = 1e-3
