@@ -109,7 +109,7 @@ def test_trained_spread_team_beats_a_random_policy(tmp_path):
 #: Margins of the slow theory tests, in bid units (v_max = 100), from the 5-seed preset runs of
 #: the theory reproduction (docs/theory-checks/): see each test's docstring.
 T2_BR_MARGIN = 1.5
-T3_EQ_MARGIN = 2.5
+T3_EQ_MARGIN = 2.75
 
 
 def _theory_distance(run_dir, preset: str):
@@ -142,13 +142,14 @@ def _train_theory(tmp_path, preset: str, seeds: list[int], **changes):
 
 @pytest.mark.slow
 def test_cpt_bidder_learns_its_best_response_not_bayes_nash(tmp_path):
-    """T2 with the preset's budget on two of its five seeds (about 5 minutes: marked slow).
+    """T2 with the preset's budget on two of its five seeds (about 4 minutes: marked slow).
 
-    One TK92 bidder (distributional variant, mixture critic) against one Bayes-Nash bidder: the
-    CPT best response lies 1.4-6.1 below v/2 on v in [10, 60]. Measured over seeds 0-4 with this
-    config (the theory reproduction, docs/theory-checks/): mean |bid - BR| 0.55, 0.56, 1.35,
-    1.23, 1.67; mean |bid - v/2| 4.87, 4.73, 5.83, 3.60, 3.00. Margin: T2's own tolerance, every
-    seed within T2_BR_MARGIN (1.5) of the best response, and closer to it than to Bayes-Nash.
+    One TK92 bidder (distributional variant, mixture critic, its policy the average of its
+    actions over the second half) against one Bayes-Nash bidder: the CPT best response lies
+    1.4-6.1 below v/2 on v in [10, 60]. Measured over seeds 0-4 with this config (the theory
+    reproduction, docs/theory-checks/): mean |bid - BR| 1.01, 0.70, 0.36, 1.24, 1.01; mean
+    |bid - v/2| 3.7-4.8. Margin: T2's own tolerance, every seed within T2_BR_MARGIN (1.5) of
+    the best response, and closer to it than to Bayes-Nash.
     """
     seeds = [0, 1]
     run = _train_theory(tmp_path, "theory-br-cpt", seeds)
@@ -162,12 +163,14 @@ def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
     """T3 with the preset's budget on two of its seeds: two TK92 bidders in self-play.
 
     The symmetric CPT equilibrium lies 1.3-6.7 below v/2 on v in [10, 90]. Measured with this
-    config (160 iterations, the average of the actors' actions over the second half), mean
-    |bid - b(v)| per bidder on seeds 0-4 (the theory reproduction): 1.52/1.16, 1.57/0.92,
-    1.13/1.44, 1.36/0.94, 2.30/0.95; on seeds 5-9: 2.17/1.26, 1.52/1.11, 0.81/1.61, 1.47/0.86,
-    1.34/0.83. Mean |bid - v/2| was 4.2-7.1 in every case. This asserts what all ten seeds show,
-    both bidders within T3_EQ_MARGIN (2.5) of b(v), and that on average they are closer to b(v)
-    than to v/2, on seeds 0-1 (about 7 minutes: marked slow).
+    config (160 iterations, MLP 128-128, the average of the actors' actions over the second
+    half), mean |bid - b(v)| per bidder on seeds 0-4 (the theory reproduction, 2 threads):
+    0.86/1.23, 1.85/1.38, 1.15/1.64, 1.37/1.19, 1.49/0.74; with one thread (other float
+    rounding) on seeds 5-9: 1.39/1.12, 2.61/1.07, 0.98/1.35, 1.69/1.45, 1.80/1.76, and on
+    seeds 10-14: 1.39/0.73, 1.23/1.17, 1.69/2.11, 1.35/1.25, 1.08/0.93. Mean |bid - v/2| was
+    4.3-7.4 in every case. This asserts what all fifteen seeds show, both bidders within
+    T3_EQ_MARGIN (2.75) of b(v), and that on average they are closer to b(v) than to v/2, on
+    seeds 0-1 (about 4 minutes: marked slow).
     """
     seeds = [0, 1]
     run = _train_theory(tmp_path, "theory-sym-cpt", seeds)

@@ -56,7 +56,7 @@ seeds:
 - 3
 - 4
 device: cpu
-threads: 1
+threads: 2
 checkpoint_every: 10
 tensorboard: false
-compile: false
+compile: true

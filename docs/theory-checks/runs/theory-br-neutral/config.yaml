@@ -23,6 +23,8 @@ hidden:
 - 256
 actor_warmup: 0
 preact_limit: 2.0
+average_actor_from: null
+average_actor_of: weights
 sigma_start: 0.3
 sigma_end: 0.05
 nu: 1.0
@@ -48,6 +50,7 @@ seeds:
 - 3
 - 4
 device: cpu
-threads: 1
+threads: 2
 checkpoint_every: 10
 tensorboard: false
+compile: true

@@ -19,8 +19,8 @@ lr_critic: 0.0003
 gamma: 0.99
 tau: 0.01
 hidden:
-- 256
-- 256
+- 128
+- 128
 actor_warmup: 0
 preact_limit: 2.0
 average_actor_from: 0.5
@@ -50,7 +50,7 @@ seeds:
 - 3
 - 4
 device: cpu
-threads: 1
+threads: 2
 checkpoint_every: 10
 tensorboard: false
-compile: false
+compile: true
