@@ -120,6 +120,8 @@ def test_tampered_policy_in_a_run_is_one_line_in_evaluate(run_dir, tmp_path, cap
     [
         (b"", "cannot be read"),
         (b"not a zip file at all", "cannot be read"),
+        (b"junk\n", r"cannot be read \(not a checkpoint\)"),  # torch's bare KeyError, renamed
+        (b"PK\x03\x04 cut short", r"cannot be read \(truncated or damaged"),
         ([1, 2, 3], "not a cptmarl checkpoint"),
         ({"format": "other"}, "not a cptmarl checkpoint"),
         ({"format": io.CHECKPOINT_FORMAT, "version": 99, "kind": "policy"}, "upgrade cptmarl"),

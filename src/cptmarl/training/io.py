@@ -134,9 +134,12 @@ def load_checkpoint(path: str | Path, device: Any = "cpu") -> dict[str, Any]:
             f"checkpoints hold only tensors and plain data (tampered, or not from cptmarl); {redo}"
         ) from None
     except Exception as exc:  # torch raises RuntimeError, EOFError, zip errors, OSError, ...
-        raise UserError(
-            f"checkpoint {name} cannot be read (truncated or damaged: {_first_line(exc)}); {redo}"
-        ) from None
+        # torch's legacy loader fails on text with bare KeyErrors ('174812789'): a file that
+        # does not start like a zip archive (as every torch.save does) is no checkpoint at all
+        with open(path, "rb") as f:
+            zip_like = f.read(2) == b"PK"
+        why = f"truncated or damaged: {_first_line(exc)}" if zip_like else "not a checkpoint"
+        raise UserError(f"checkpoint {name} cannot be read ({why}); {redo}") from None
     if not isinstance(state, dict):
         raise UserError(f"checkpoint {name} is not a cptmarl checkpoint (a {type(state).__name__})")
     if "format" not in state:  # version 1: infer the kind from the contents
