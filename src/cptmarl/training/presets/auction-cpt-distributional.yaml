@@ -6,13 +6,16 @@ paper_ref:
   figure: Figures 5 and 6
   source: Table 1 of Lalmohammed et al. (ICML 2025), as reproduced in the authors' public repository README
     (sheyanlalmohammed1/STAT-4830-CPT-MARL-project)
-  provenance: {cpt_params: paper, setup: 'our choice: the distributional variant (critic on own value and bid) instead of the paper''s; paper: 3 CPT vs 3 risk-neutral, v ~ U(0,100), 200 iterations,
+  provenance: {cpt_params: paper, setup: 'our choice: the distributional variant with the mixture critic the theory checks use (8 weighted atoms, CRPS; critic on own value and bid) instead of the paper''s; paper: 3 CPT vs 3 risk-neutral, v ~ U(0,100), 200 iterations,
       42 updates x batch 256; our choice: competitive mode, constant weights 1.0 (Table 1 N/A)'}
 env: auction
 env_kwargs: {n_bidders: 6, v_max: 100, mode: competitive}
 variant: distributional
 critic_input: own
-n_quantiles: 64
+# the mixture critic of the theory presets (T1-T5): 2.5x cheaper per update than 64 quantiles
+# and compilable (the quantile loss has a custom gradient torch.compile cannot trace)
+distribution: mixture
+n_atoms: 8
 agents:
 - {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}
 - {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}
@@ -25,4 +28,6 @@ num_envs: 10
 steps_per_iteration: 100
 updates_per_iteration: 42
 batch_size: 256
+# one compiled graph per update: 9 instead of 23 minutes for 5 seeds on one thread
+compile: true
 seeds: [0, 1, 2, 3, 4]
