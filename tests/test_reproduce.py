@@ -294,6 +294,26 @@ def test_other_settings_in_same_out_dir_are_refused(tmp_path):
         _run(tmp_path, profile="paper", seeds=2, only="fig5")
 
 
+def test_paper_profile_gives_the_theory_checks_ten_seeds(tmp_path):
+    def seeds_of(out, preset):
+        return json.loads((out / "requests" / f"{preset}.json").read_text())["seeds"]
+
+    result, _, _ = _run(tmp_path / "a", profile="paper", only="fig5,fig9")
+    assert seeds_of(tmp_path / "a", "auction-cpt") == list(range(5))
+    assert seeds_of(tmp_path / "a", "theory-fourfold") == list(range(10))
+    assert (result.seeds, result.theory_seeds) == (5, 10)
+    assert "5 seeds (10 for our theory checks)" in result.report_md.read_text()
+    # --seeds sets both
+    _run(tmp_path / "b", profile="paper", seeds=3, only="fig9")
+    assert seeds_of(tmp_path / "b", "theory-fourfold") == [0, 1, 2]
+    # a reproduction started before theory_seeds existed had as many as its other runs
+    old = tmp_path / "c"
+    old.mkdir()
+    (old / "reproduce.json").write_text(json.dumps({"profile": "paper", "seeds": 5}))
+    with pytest.raises(UserError, match=r"5 seeds; continue it"):
+        _run(old, profile="paper", only="fig9")
+
+
 def test_only_selects_figures_and_their_runs(tmp_path):
     result, train, _ = _run(tmp_path, profile="quick", seeds=2, only="fig5,6")
     assert sorted(n for n, _ in train.calls) == [
@@ -316,7 +336,7 @@ def test_parse_only_and_profiles():
     with pytest.raises(UserError):
         rp.run_mapping("tag-baseline", "fast", 2)
     m = rp.run_mapping("spread-dynamic", "quick", 3)
-    assert m["seeds"] == [0, 1, 2] and m["iterations"] == 80
+    assert m["seeds"] == [0, 1, 2] and m["iterations"] == 50
     assert m["adaptive"]["freeze_iterations"] == 10 and m["env_kwargs"]["max_steps"] == 25
     assert m["env_kwargs"]["n_agents"] == 2  # preset values survive the merge
     paper = rp.run_mapping("auction-cpt", "paper", 5)
@@ -367,7 +387,10 @@ def test_parallel_jobs_real_pipeline_tiny(tmp_path):
 
 def test_theory_presets_keep_their_budgets_under_a_profile():
     m = rp.run_mapping("theory-br-cpt", "quick", 2)
-    assert m["iterations"] == 40 and m["num_envs"] == 64  # "all" of quick does not apply
+    assert m["iterations"] == 30 and m["num_envs"] == 64  # "all" of quick does not apply
+    assert m["hidden"] == [128, 128]
+    # an override for one preset by its name, applied after its kind's
+    assert rp.run_mapping("theory-fourfold", "quick", 2)["hidden"] == [64, 64]
     assert rp.run_mapping("theory-br-cpt", "paper", 5)["iterations"] == 100
     assert rp.run_mapping("theory-fourfold", "tiny", 2)["n_quantiles"] == 8
 

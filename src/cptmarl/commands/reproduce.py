@@ -22,14 +22,16 @@ def register(subparsers) -> None:
         "--profile",
         default="paper",
         choices=("paper", "quick", "tiny"),
-        help="paper (default: the authors' budgets, 5 seeds; hours on a CPU), quick (<= 10 "
-        "minutes on 2 cores, 3 seeds), tiny (seconds; smoke test)",
+        help="paper (default: the authors' budgets, 5 seeds and 10 for the theory checks; "
+        "about 1.5 hours on 2 cores), quick (<= 3 minutes on 2 cores, 3 seeds), tiny "
+        "(seconds; smoke test)",
     )
     parser.add_argument(
         "--seeds",
         type=whole_number,
         default=None,
-        help="seeds per variant (default: paper 5, quick 3, tiny 2)",
+        help="seeds per variant, theory checks included (default: paper 5 and 10 for the "
+        "theory checks, quick 3, tiny 2)",
     )
     parser.add_argument("--only", default=None, help="comma-separated figures, e.g. fig2,fig5")
     parser.add_argument("--out", required=True, type=directory_path, help="output directory")

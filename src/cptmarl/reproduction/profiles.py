@@ -75,46 +75,55 @@ EXPERIMENTS: dict[str, tuple[str, tuple[str, ...]]] = {
 #: Runs whose evaluation renders final frames (Figure 7).
 RENDERED = ("spread-baseline", "spread-extreme")
 
-# Profiles: overrides applied over every preset, by kind of run ("all" first, then the kind;
-# theory presets, ours, get only the "theory" overrides: their budgets are part of the check).
-# quick: the whole reproduction in <= 10 minutes on 2 CPU cores; paper: the preset budgets
-# (the authors'); tiny: seconds, for the CI smoke test. Same code path for all three.
+# Profiles: overrides applied over every preset, by kind of run ("all" first, then the kind,
+# then the preset's own name; theory presets, ours, get only the "theory" overrides and their
+# own: their budgets are part of the check). "theory_seeds" (default: "seeds") is the seed
+# count of the theory presets. quick: the whole reproduction in <= 3 minutes on 2 CPU cores;
+# paper: the preset budgets (the authors'); tiny: seconds, for the CI smoke test. Same code
+# path for all three.
 PROFILES: dict[str, dict[str, Any]] = {
     "paper": {
         "description": "the authors' budgets (preset values): 10 envs x 100 steps per iteration, "
         "100-200 iterations, 100 updates x batch 128 (auction 200 iterations, 42 x 256)",
         "seeds": 5,
+        # T2's per-seed spread needs 10 to decide a 1.5% tolerance (issue 9: "10 if the time
+        # allows"); the paper's runs stay at 5, which the 2-core time does not allow doubling
+        "theory_seeds": 10,
         "eval_episodes": 10,
         "overrides": {},
     },
     "quick": {
-        "description": "short runs (50-80 iterations of 8 envs x 25 steps, 25 updates x batch "
-        "128, 3 seeds) to check the pipeline and see trends in <= 10 minutes on 2 cores; far "
-        "below the paper's budget",
+        "description": "short runs (30-50 iterations of 8 envs x 25 steps, 25 updates x batch "
+        "128, 3 seeds; theory checks 30 iterations) to check the pipeline and see trends in "
+        "<= 3 minutes on 2 cores; far below the paper's budget",
         "seeds": 3,
         "eval_episodes": 5,
         "overrides": {
             "all": {
-                "iterations": 50,
+                "iterations": 35,
                 "num_envs": 8,
                 "steps_per_iteration": 25,
                 "updates_per_iteration": 25,
                 "batch_size": 128,
                 "buffer_size": 20000,
                 "checkpoint_every": 10,
+                # short runs do not earn back a compile (10-40 s)
+                "compile": False,
             },
             "mpe": {"env_kwargs": {"max_steps": 25}},
-            "dynamic": {"iterations": 80, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
-            "auction": {"iterations": 80},
+            "dynamic": {"iterations": 50, "adaptive": {"freeze_iterations": 10, "update_every": 5}},
+            "auction": {"iterations": 30},
             # theory presets carry budgets of their own; "all" does not apply to them
-            # short runs do not earn back a compile (10-40 s); one thread per run, 2 jobs at once
+            # one thread per run, 2 jobs at once
             "theory": {
-                "iterations": 40,
+                "iterations": 30,
                 "updates_per_iteration": 25,
                 "hidden": [128, 128],
                 "compile": False,
                 "threads": 1,
             },
+            # the lottery agents' own width (the 128 above is for the bidders)
+            "theory-fourfold": {"hidden": [64, 64]},
         },
     },
     "tiny": {
@@ -132,6 +141,7 @@ PROFILES: dict[str, dict[str, Any]] = {
                 "buffer_size": 1000,
                 "hidden": [16, 16],
                 "checkpoint_every": 1,
+                "compile": False,
             },
             "mpe": {"env_kwargs": {"max_steps": 5}},
             "dynamic": {"iterations": 3, "adaptive": {"freeze_iterations": 1, "update_every": 1}},

@@ -94,7 +94,11 @@ def build_blocks(rep) -> list[Block]:
         if rep.profile != "paper"
         else ""
     )
-    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {rep.seeds} seeds{short}."))
+    theory = rep.theory_seeds if rep.theory_seeds is not None else rep.seeds
+    seeds = f"{rep.seeds} seeds" + (
+        f" ({theory} for our theory checks)" if theory != rep.seeds else ""
+    )
+    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {seeds}{short}."))
     b.append(("summary", summary_rows(rep)))
     counts: dict[str, int] = {}
     for r in rep.findings:
@@ -106,7 +110,12 @@ def build_blocks(rep) -> list[Block]:
             [
                 f"Generated: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
                 f"Profile: **{rep.profile}** — {PROFILES[rep.profile]['description']}",
-                f"Seeds per variant: {rep.seeds} (seeds 0..{rep.seeds - 1})",
+                f"Seeds per variant: {rep.seeds} (seeds 0..{rep.seeds - 1})"
+                + (
+                    f"; theory checks (T-findings): {theory} (seeds 0..{theory - 1})"
+                    if theory != rep.seeds
+                    else ""
+                ),
                 f"Figures: {', '.join(rep.figures_selected)}",
                 f"Total wall time (all invocations of this reproduction): {_fmt_s(rep.wall_s)}"
                 f" ({rep.jobs} run(s) at a time)",

@@ -50,6 +50,13 @@ def _default_train(config, out_dir: Path, resume: bool = False):
     return train(config, out_dir, resume=resume)
 
 
+def _default_train_quiet(config, out_dir: Path, resume: bool = False):
+    """:func:`_default_train` without a progress bar: bars of runs trained at once interleave."""
+    from cptmarl.training.runner import train
+
+    return train(config, out_dir, resume=resume, progress=False)
+
+
 def _default_evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None):
     from cptmarl.training.evaluate import evaluate
 
@@ -85,9 +92,22 @@ def parse_only(text: str | Sequence[str] | None) -> list[str]:
     return [f for f in EXPERIMENTS if f in out]
 
 
+def is_theory(preset: str) -> bool:
+    """Whether ``preset`` is one of our theory checks (not the paper's experiments)."""
+    return preset.startswith("theory-")
+
+
+def _seeds_text(seeds: int, theory_seeds: int) -> str:
+    if seeds == theory_seeds:
+        return f"{seeds} seeds"
+    return f"{seeds} seeds ({theory_seeds} for the theory checks)"
+
+
 def run_kind(mapping: dict[str, Any], preset: str = "") -> list[str]:
-    if preset.startswith("theory-"):
-        return ["theory"]
+    """The override groups of a profile that apply to ``preset``, in the order applied: the
+    kinds, then the preset's own name (an override for one preset)."""
+    if is_theory(preset):
+        return ["theory", preset]
     kinds = ["all"]
     if mapping.get("env") in ("tag", "spread"):
         kinds.append("mpe")
@@ -95,7 +115,7 @@ def run_kind(mapping: dict[str, Any], preset: str = "") -> list[str]:
         kinds.append("dynamic")
     if mapping.get("env") == "auction":
         kinds.append("auction")
-    return kinds
+    return kinds + [preset] if preset else kinds
 
 
 def run_mapping(preset: str, profile: str, seeds: int) -> dict[str, Any]:
@@ -133,6 +153,8 @@ class Reproduction:
     findings: list = field(default_factory=list)
     mappings: dict[str, dict] = field(default_factory=dict)
     wall_s: float = 0.0
+    #: seeds of the theory checks (presets ``theory-*``); None: as many as ``seeds``
+    theory_seeds: int | None = None
     machine: dict[str, str] = field(default_factory=dict)
     jobs: int = 1
     report_md: Path | None = None
@@ -307,6 +329,8 @@ def _run_parallel(tasks: list[_Task], fns, jobs: int, log) -> list[RunRecord]:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")
+    if fns[0] is _default_train:
+        fns = (_default_train_quiet, *fns[1:])
     records: dict[str, RunRecord] = {}
     progress = Progress(tasks, jobs, log)
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
@@ -391,6 +415,8 @@ def reproduce(
     n_seeds = int(seeds if seeds is not None else PROFILES[profile]["seeds"])
     if not 1 <= n_seeds <= MAX_SEEDS:
         raise UserError(f"--seeds must be between 1 and {MAX_SEEDS}, got {n_seeds}")
+    # --seeds sets both; a profile may give its theory checks more seeds than the paper's runs
+    n_theory = int(seeds if seeds is not None else PROFILES[profile].get("theory_seeds", n_seeds))
     if jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {jobs}")
     figs = parse_only(only)
@@ -400,13 +426,16 @@ def reproduce(
 
     out_dir.mkdir(parents=True, exist_ok=True)
     manifest_path = out_dir / "reproduce.json"
-    manifest = {"profile": profile, "seeds": n_seeds, "wall_s": 0.0}
+    manifest = {"profile": profile, "seeds": n_seeds, "theory_seeds": n_theory, "wall_s": 0.0}
     if manifest_path.exists():
         old = _read_json(manifest_path)
-        if old.get("profile") != profile or int(old.get("seeds", -1)) != n_seeds:
+        old_seeds = int(old.get("seeds", -1))
+        old_theory = int(old.get("theory_seeds", old_seeds))
+        if old.get("profile") != profile or (old_seeds, old_theory) != (n_seeds, n_theory):
             raise UserError(
                 f"{out_dir} holds a reproduction with profile {old.get('profile')!r} and "
-                f"{old.get('seeds')} seeds; continue it with the same settings or use another --out"
+                f"{_seeds_text(old_seeds, old_theory)}; continue it with the same settings or "
+                "use another --out"
             )
         manifest["wall_s"] = float(old.get("wall_s", 0.0))
     _write_json(manifest_path, manifest)
@@ -419,7 +448,7 @@ def reproduce(
     episodes = int(PROFILES[profile]["eval_episodes"])
     mappings: dict[str, dict] = {}
     for preset in needed:
-        mapping = run_mapping(preset, profile, n_seeds)
+        mapping = run_mapping(preset, profile, n_theory if is_theory(preset) else n_seeds)
         mappings[preset] = mapping
         request = out_dir / "requests" / f"{preset}.json"
         if request.exists() and _read_json(request) != json.loads(json.dumps(mapping)):
@@ -476,6 +505,7 @@ def reproduce(
         out_dir=out_dir,
         profile=profile,
         seeds=n_seeds,
+        theory_seeds=n_theory,
         figures_selected=figs,
         runs=runs,
         records=records,
