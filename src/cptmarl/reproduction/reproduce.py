@@ -453,8 +453,9 @@ def reproduce(
         request = out_dir / "requests" / f"{preset}.json"
         if request.exists() and _read_json(request) != json.loads(json.dumps(mapping)):
             raise UserError(
-                f"{out_dir / 'runs' / preset} was started with other settings (see {request}); "
-                "use another --out"
+                f"{out_dir / 'runs' / preset} was started with other settings (see {request}), "
+                f"e.g. by an earlier version of cptmarl; use another --out, or delete {out_dir} "
+                "to start over"
             )
     tasks = []
     for preset in needed:
