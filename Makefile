@@ -32,6 +32,7 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/rollout.py
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --measured docs/reproduction docs/spread-settings
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
 
 # cptmarl against the TorchRL MADDPG tutorial and BenchMARL on the same work (the team's timing

@@ -1,0 +1,147 @@
+"""The least time the paper profile's updates can take on this machine: their matmuls alone.
+
+    python benchmarks/paper_profile.py --measured docs/reproduction docs/spread-settings
+
+For every run of ``cptmarl reproduce --profile paper`` (its preset under the paper profile, with
+the profile's seeds), one real update is recorded after one iteration of rollouts, and its
+GEMMs (forward and backward) are replayed alone on one torch thread
+(``benchmarks/gemm_replay.py``). A run's floor is that time x updates per iteration x
+iterations: no rollout, no Python, no optimiser, nothing but the matrix products the authors'
+budgets ask for. The profile's floor on the machine's cores is the sum over runs divided by the
+core count (each run on one thread, every core busy all the time). ``--measured DIR ...`` adds
+the train time each run took in the first of those reproductions that recorded one
+(``wall_s`` in ``runs/<preset>/metrics.csv``: rollouts and updates, no start-up or
+evaluation).
+
+Writes benchmarks/results/paper_profile.md. Target of issue 9: the paper profile in <= 30 minutes
+on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import platform
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from gemm_replay import record_matmuls, replay_seconds  # noqa: E402
+from machine import cpu_model  # noqa: E402
+
+from cptmarl.reproduction.profiles import EXPERIMENTS, PROFILES  # noqa: E402
+from cptmarl.reproduction.reproduce import is_theory, run_mapping  # noqa: E402
+from cptmarl.training.config import load_config  # noqa: E402
+from cptmarl.training.runner import Trainer  # noqa: E402
+
+TARGET_MIN = 30.0
+
+
+def paper_presets() -> list[str]:
+    out: list[str] = []
+    for _, presets in EXPERIMENTS.values():
+        out += [p for p in presets if p not in out]
+    return out
+
+
+def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
+    """(matmul seconds per update, GFLOP per update, updates in the run, seeds, iterations)."""
+    prof = PROFILES["paper"]
+    seeds = prof.get("theory_seeds", prof["seeds"]) if is_theory(preset) else prof["seeds"]
+    mapping = run_mapping(preset, "paper", seeds)
+    iterations, per_iteration = mapping["iterations"], mapping.get("updates_per_iteration", 100)
+    # eager, one thread: inductor runs the same GEMMs as external kernels a dispatch mode misses
+    mapping.update(iterations=1, compile=False, threads=1)
+    trainer = Trainer(load_config(mapping))
+    trainer.run_iteration()  # fills the buffer past one batch; Adam's state exists
+    batch = trainer.buffer.sample(trainer.config.batch_size, trainer.replay_gens)
+    learner = trainer.setup.learner
+    calls, _ = record_matmuls(lambda: learner.update(batch))
+    seconds = replay_seconds(calls, repeats=repeats, rounds=3)
+    gflop = sum(c.flops for c in calls) / 1e9
+    return seconds, gflop, iterations * per_iteration, seeds, iterations
+
+
+def measured_train_s(run_dir: Path) -> float | None:
+    """Seconds the run's iterations took (rollouts + updates: ``wall_s`` of ``metrics.csv``,
+    one value per iteration shared by its seeds' rows); None without a metrics file."""
+    walls: dict[int, float] = {}
+    try:
+        with open(run_dir / "metrics.csv", newline="", encoding="utf-8") as f:
+            for row in csv.DictReader(f):
+                walls[int(row["iteration"])] = float(row["wall_s"])
+    except (OSError, KeyError, ValueError):
+        return None
+    return sum(walls.values()) or None
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument(
+        "--measured", type=Path, nargs="+", default=[], help="paper reproduction dirs"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path(__file__).resolve().parent / "results" / "paper_profile.md",
+    )
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    cores = os.cpu_count() or 1
+
+    rows, floor_total, measured_total, floor_of_measured = [], 0.0, 0.0, 0.0
+    for preset in paper_presets():
+        per_update, gflop, updates, seeds, iterations = update_floor_s(preset, args.repeats)
+        floor = per_update * updates
+        floor_total += floor
+        got = next((t for d in args.measured if (t := measured_train_s(d / "runs" / preset))), None)
+        if got is not None:
+            measured_total += got
+            floor_of_measured += floor
+        rows.append(
+            f"| {preset} | {seeds} | {iterations} | {updates} | {gflop:.2f} | "
+            f"{per_update * 1e3:.1f} | {floor / 60:.2f} | "
+            + (f"{got / 60:.2f} | {got / floor:.2f}x |" if got is not None else "- | - |")
+        )
+        print(rows[-1], flush=True)
+
+    wall_floor = floor_total / cores / 60
+    lines = [
+        "# Paper profile: the matmul floor",
+        "",
+        f"Command: `python benchmarks/paper_profile.py {' '.join(sys.argv[1:])}`".rstrip(),
+        f"Machine: {cpu_model()}, {cores} cores, one torch thread per run, torch "
+        f"{torch.__version__}, Python {platform.python_version()}",
+        "",
+        "Per run of the paper profile: one update's GEMMs (forward and backward, all agents and "
+        "seeds stacked) replayed alone, times the run's updates. Nothing else an update or a "
+        "rollout does is counted, so no implementation of these budgets can be faster.",
+        "",
+        "| preset | seeds | iterations | updates | GFLOP per update | matmuls per update "
+        "(ms) | floor (min) | measured iterations (min) | measured / floor |",
+        "|---|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"- Sum of the runs' floors: {floor_total / 60:.1f} min of one core.",
+        f"- On {cores} cores, every core busy throughout: at least **{wall_floor:.1f} min** of "
+        f"wall time (target <= {TARGET_MIN:.0f} min: "
+        f"{'possible' if wall_floor <= TARGET_MIN else 'not possible at these budgets'}).",
+    ]
+    if floor_of_measured > 0:
+        where = ", ".join(f"`{d}`" for d in args.measured)
+        lines.append(
+            f"- Runs with a measured iteration time in {where}: "
+            f"{measured_total / 60:.1f} min against a floor of {floor_of_measured / 60:.1f} min "
+            f"({measured_total / floor_of_measured:.2f}x)."
+        )
+    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    print("\n".join(lines[-3:]))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
