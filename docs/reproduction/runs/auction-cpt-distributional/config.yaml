@@ -59,7 +59,7 @@ adaptive:
 n_quantiles: 64
 huber_kappa: 1.0
 critic_input: own
-distribution: quantile
+distribution: mixture
 n_atoms: 8
 mixture_loss: crps
 seeds:
@@ -72,4 +72,4 @@ device: cpu
 threads: 1
 checkpoint_every: 10
 tensorboard: false
-compile: false
+compile: true
