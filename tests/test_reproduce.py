@@ -314,6 +314,26 @@ def test_paper_profile_gives_the_theory_checks_ten_seeds(tmp_path):
         _run(old, profile="paper", only="fig9")
 
 
+@pytest.mark.parametrize("text", ["{garbage", "[1, 2]", '{"profile": "quick", "seeds": "x"}'])
+def test_a_damaged_manifest_or_request_is_a_one_line_error(tmp_path, text):
+    (tmp_path / "reproduce.json").write_text(text)
+    with pytest.raises(UserError, match=r"reproduce\.json is damaged .*delete it"):
+        _run(tmp_path, profile="quick", seeds=2, only="fig9")
+    (tmp_path / "reproduce.json").unlink()
+    _run(tmp_path, profile="quick", seeds=2, only="fig9")
+    request = tmp_path / "requests" / "theory-fourfold.json"
+    request.write_text(text)
+    # a JSON object that is not this run's request is one asked with other settings
+    with pytest.raises(UserError, match=r"theory-fourfold(\.json is damaged| was started with)"):
+        _run(tmp_path, profile="quick", seeds=2, only="fig9")
+    # a damaged timing record only restarts the count
+    timing = tmp_path / "runs" / "theory-fourfold" / "reproduce_timing.json"
+    timing.write_text(text)
+    rec = rp.RunRecord("theory-fourfold", timing.parent, "trained", train_s=2.0, eval_s=1.0)
+    rp._accumulate_timing(timing.parent, rec)
+    assert json.loads(timing.read_text()) == {"train_s": 2.0, "eval_s": 1.0}
+
+
 def test_only_selects_figures_and_their_runs(tmp_path):
     result, train, _ = _run(tmp_path, profile="quick", seeds=2, only="fig5,6")
     assert sorted(n for n, _ in train.calls) == [

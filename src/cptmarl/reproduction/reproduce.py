@@ -180,8 +180,20 @@ def machine_info() -> dict[str, str]:
     return info
 
 
-def _read_json(path: Path) -> Any:
-    return json.loads(path.read_text(encoding="utf-8"))
+def _read_json(path: Path) -> dict[str, Any]:
+    """One of the JSON objects reproduce writes; a damaged one is a one-line error."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        data, why = None, f"{type(e).__name__}: {e}"
+    else:
+        why = "not a JSON object"
+    if not isinstance(data, dict):
+        raise UserError(
+            f"{path} is damaged ({why}); delete it and run the same command again "
+            "(reproduce writes it anew), or use another --out"
+        )
+    return data
 
 
 def _write_json(path: Path, obj: Any) -> None:
@@ -429,15 +441,22 @@ def reproduce(
     manifest = {"profile": profile, "seeds": n_seeds, "theory_seeds": n_theory, "wall_s": 0.0}
     if manifest_path.exists():
         old = _read_json(manifest_path)
-        old_seeds = int(old.get("seeds", -1))
-        old_theory = int(old.get("theory_seeds", old_seeds))
+        try:
+            old_seeds = int(old.get("seeds", -1))
+            old_theory = int(old.get("theory_seeds", old_seeds))
+            old_wall = float(old.get("wall_s", 0.0))
+        except (TypeError, ValueError):
+            raise UserError(
+                f"{manifest_path} is damaged (seeds or wall_s not a number); delete it and run "
+                "the same command again (reproduce writes it anew), or use another --out"
+            ) from None
         if old.get("profile") != profile or (old_seeds, old_theory) != (n_seeds, n_theory):
             raise UserError(
                 f"{out_dir} holds a reproduction with profile {old.get('profile')!r} and "
                 f"{_seeds_text(old_seeds, old_theory)}; continue it with the same settings or "
                 "use another --out"
             )
-        manifest["wall_s"] = float(old.get("wall_s", 0.0))
+        manifest["wall_s"] = old_wall
     _write_json(manifest_path, manifest)
 
     needed: list[str] = []
@@ -533,11 +552,13 @@ def reproduce(
 
 def _accumulate_timing(run_dir: Path, rec: RunRecord) -> None:
     path = run_dir / "reproduce_timing.json"
-    old = _read_json(path) if path.exists() else {"train_s": 0.0, "eval_s": 0.0}
-    old["train_s"] = float(old.get("train_s", 0.0)) + rec.train_s
-    old["eval_s"] = float(old.get("eval_s", 0.0)) + rec.eval_s
-    rec.train_s, rec.eval_s = old["train_s"], old["eval_s"]
-    _write_json(path, old)
+    try:
+        old = _read_json(path) if path.exists() else {}
+        train_s, eval_s = float(old.get("train_s", 0.0)), float(old.get("eval_s", 0.0))
+    except (UserError, TypeError, ValueError):  # only timing: a damaged record restarts it
+        train_s = eval_s = 0.0
+    rec.train_s, rec.eval_s = train_s + rec.train_s, eval_s + rec.eval_s
+    _write_json(path, {"train_s": rec.train_s, "eval_s": rec.eval_s})
 
 
 def verdict_counts(results) -> dict[str, int]:
