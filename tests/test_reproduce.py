@@ -334,6 +334,13 @@ def test_a_damaged_manifest_or_request_is_a_one_line_error(tmp_path, text):
     assert json.loads(timing.read_text()) == {"train_s": 2.0, "eval_s": 1.0}
 
 
+def test_a_damaged_finished_run_is_a_one_line_error(tmp_path):
+    _run(tmp_path, profile="quick", seeds=2, only="fig9")
+    (tmp_path / "runs" / "theory-fourfold" / "metrics.csv").write_text("junk,junk\n")
+    with pytest.raises(UserError, match=r"theory-fourfold cannot be read .*delete that folder"):
+        _run(tmp_path, profile="quick", seeds=2, only="fig9")
+
+
 def test_only_selects_figures_and_their_runs(tmp_path):
     result, train, _ = _run(tmp_path, profile="quick", seeds=2, only="fig5,6")
     assert sorted(n for n, _ in train.calls) == [

@@ -515,7 +515,7 @@ def reproduce(
         _write_json(manifest_path, manifest)
         t_start = time.perf_counter()
 
-    runs = {p: stats.load_run(out_dir / "runs" / p, name=p) for p in needed}
+    runs = {p: _load_finished(out_dir / "runs" / p, p) for p in needed}
     for p, run in runs.items():
         write_aggregates(run, out_dir / "aggregates" / f"{p}.csv")
 
@@ -548,6 +548,17 @@ def reproduce(
     result.report_md, result.report_html = report.write_report(result)
     log(f"report: {result.report_md}")
     return result
+
+
+def _load_finished(run_dir: Path, preset: str) -> stats.RunData:
+    """A finished run's files for the report; a damaged one is a one-line error."""
+    try:
+        return stats.load_run(run_dir, name=preset)
+    except (OSError, ValueError, KeyError, IndexError, csv.Error) as e:  # JSONDecodeError too
+        raise UserError(
+            f"{run_dir} cannot be read for the report ({type(e).__name__}: {e}); delete that "
+            "folder and run the same command again to train it anew"
+        ) from None
 
 
 def _accumulate_timing(run_dir: Path, rec: RunRecord) -> None:
