@@ -23,7 +23,7 @@ def register(subparsers) -> None:
         default="paper",
         choices=("paper", "quick", "tiny"),
         help="paper (default: the authors' budgets, 5 seeds and 10 for the theory checks; "
-        "about 1.5 hours on 2 cores), quick (<= 3 minutes on 2 cores, 3 seeds), tiny "
+        "about 80 minutes on 2 cores), quick (<= 3 minutes on 2 cores, 3 seeds), tiny "
         "(seconds; smoke test)",
     )
     parser.add_argument(

@@ -28,6 +28,6 @@ num_envs: 10
 steps_per_iteration: 100
 updates_per_iteration: 42
 batch_size: 256
-# one compiled graph per update: 9 instead of 23 minutes for 5 seeds on one thread
+# one compiled graph per update: 9 instead of 23 minutes for 5 seeds on one thread (alone)
 compile: true
 seeds: [0, 1, 2, 3, 4]
