@@ -297,3 +297,16 @@ def test_resume_on_cuda_loads_generator_states_on_the_cpu(tmp_path, monkeypatch)
     train(c, tmp_path / "r", resume=True, progress=False)
     assert len(_rows(tmp_path / "r/metrics.csv")) == 2 * 4
     assert io.load_checkpoint(tmp_path / "r", "cuda")["actor"]
+
+
+def test_resume_removes_half_written_files_even_before_the_first_checkpoint(tmp_path):
+    """A run killed while writing its first checkpoint has no last.pt, only a stale temp file."""
+    config = tiny(iterations=2, checkpoint_every=2)
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    stale = [run / "checkpoints" / ".last.pt.abc123.tmp", run / ".metrics.csv.def456.tmp"]
+    for path in stale:
+        path.write_bytes(b"half")
+    train(config, run, resume=True, progress=False)
+    assert (run / "finished.json").exists()
+    assert not any(path.exists() for path in stale)

@@ -503,10 +503,13 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
             "it or choose another --out"
         )
     trainer = Trainer(config)
-    if resume and ckpt.exists():
-        resume_from(trainer, ckpt)
-        for stale in ckpt.parent.glob(".*.tmp"):  # half-written files of a killed run
-            stale.unlink(missing_ok=True)
+    if resume:
+        # half-written files of a killed run, also when it died writing its first checkpoint
+        for folder in (out_dir, ckpt.parent):
+            for stale in folder.glob(".*.tmp"):
+                stale.unlink(missing_ok=True)
+        if ckpt.exists():
+            resume_from(trainer, ckpt)
     out_dir.mkdir(parents=True, exist_ok=True)
     dump_config(config, out_dir / "config.yaml")
     env0 = trainer.setup.envs[0]
