@@ -32,25 +32,23 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gemm_replay import record_matmuls, replay_seconds  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
-from cptmarl.reproduction.profiles import EXPERIMENTS, PROFILES  # noqa: E402
-from cptmarl.reproduction.reproduce import is_theory, run_mapping  # noqa: E402
+from cptmarl.reproduction.profiles import EXPERIMENTS  # noqa: E402
+from cptmarl.reproduction.reproduce import (  # noqa: E402
+    is_theory,
+    presets_for,
+    profile_seeds,
+    run_mapping,
+)
 from cptmarl.training.config import load_config  # noqa: E402
 from cptmarl.training.runner import Trainer  # noqa: E402
 
 TARGET_MIN = 30.0
 
 
-def paper_presets() -> list[str]:
-    out: list[str] = []
-    for _, presets in EXPERIMENTS.values():
-        out += [p for p in presets if p not in out]
-    return out
-
-
 def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
     """(matmul seconds per update, GFLOP per update, updates in the run, seeds, iterations)."""
-    prof = PROFILES["paper"]
-    seeds = prof.get("theory_seeds", prof["seeds"]) if is_theory(preset) else prof["seeds"]
+    paper_seeds, theory_seeds = profile_seeds("paper")
+    seeds = theory_seeds if is_theory(preset) else paper_seeds
     mapping = run_mapping(preset, "paper", seeds)
     iterations, per_iteration = mapping["iterations"], mapping.get("updates_per_iteration", 100)
     # eager, one thread: inductor runs the same GEMMs as external kernels a dispatch mode misses
@@ -94,7 +92,7 @@ def main() -> None:
     cores = os.cpu_count() or 1
 
     rows, floor_total, measured_total, floor_of_measured = [], 0.0, 0.0, 0.0
-    for preset in paper_presets():
+    for preset in presets_for(list(EXPERIMENTS)):
         per_update, gflop, updates, seeds, iterations = update_floor_s(preset, args.repeats)
         floor = per_update * updates
         floor_total += floor

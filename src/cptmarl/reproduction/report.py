@@ -94,11 +94,8 @@ def build_blocks(rep) -> list[Block]:
         if rep.profile != "paper"
         else ""
     )
-    theory = rep.theory_seeds if rep.theory_seeds is not None else rep.seeds
-    seeds = f"{rep.seeds} seeds" + (
-        f" ({theory} for our theory checks)" if theory != rep.seeds else ""
-    )
-    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {seeds}{short}."))
+    theory = rep.theory_seeds or rep.seeds
+    b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {rep.seeds_label}{short}."))
     b.append(("summary", summary_rows(rep)))
     counts: dict[str, int] = {}
     for r in rep.findings:

@@ -20,6 +20,7 @@ imported when first needed.
 from __future__ import annotations
 
 import csv
+import functools
 import json
 import math
 import os
@@ -44,17 +45,10 @@ EvaluateFn = Callable[..., Any]
 MAX_SEEDS = 1000
 
 
-def _default_train(config, out_dir: Path, resume: bool = False):
+def _default_train(config, out_dir: Path, resume: bool = False, progress: bool = True):
     from cptmarl.training.runner import train
 
-    return train(config, out_dir, resume=resume)
-
-
-def _default_train_quiet(config, out_dir: Path, resume: bool = False):
-    """:func:`_default_train` without a progress bar: bars of runs trained at once interleave."""
-    from cptmarl.training.runner import train
-
-    return train(config, out_dir, resume=resume, progress=False)
+    return train(config, out_dir, resume=resume, progress=progress)
 
 
 def _default_evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None):
@@ -97,10 +91,34 @@ def is_theory(preset: str) -> bool:
     return preset.startswith("theory-")
 
 
-def _seeds_text(seeds: int, theory_seeds: int) -> str:
+def profile_seeds(profile: str, seeds: int | None = None) -> tuple[int, int]:
+    """(seeds of the paper's runs, seeds of our theory checks) under ``profile``: ``seeds``
+    (``--seeds``) for both if given, else the profile's ("theory_seeds" may give more)."""
+    if seeds is not None:
+        return int(seeds), int(seeds)
+    prof = PROFILES[profile]
+    return int(prof["seeds"]), int(prof.get("theory_seeds", prof["seeds"]))
+
+
+def presets_for(figs: Sequence[str]) -> list[str]:
+    """The presets the figures ``figs`` need, each once, in figure order."""
+    out: list[str] = []
+    for f in figs:
+        out += [p for p in EXPERIMENTS[f][1] if p not in out]
+    return out
+
+
+def seeds_text(seeds: int, theory_seeds: int) -> str:
     if seeds == theory_seeds:
         return f"{seeds} seeds"
-    return f"{seeds} seeds ({theory_seeds} for the theory checks)"
+    return f"{seeds} seeds ({theory_seeds} for our theory checks)"
+
+
+def _damaged(path: Path, why: str) -> UserError:
+    return UserError(
+        f"{path} is damaged ({why}); delete it and run the same command again "
+        "(reproduce writes it anew), or use another --out"
+    )
 
 
 def run_kind(mapping: dict[str, Any], preset: str = "") -> list[str]:
@@ -158,6 +176,12 @@ class Reproduction:
     machine: dict[str, str] = field(default_factory=dict)
     jobs: int = 1
     report_md: Path | None = None
+
+    @property
+    def seeds_label(self) -> str:
+        """E.g. "5 seeds (10 for our theory checks)"."""
+        return seeds_text(self.seeds, self.theory_seeds or self.seeds)
+
     report_html: Path | None = None
 
 
@@ -189,10 +213,7 @@ def _read_json(path: Path) -> dict[str, Any]:
     else:
         why = "not a JSON object"
     if not isinstance(data, dict):
-        raise UserError(
-            f"{path} is damaged ({why}); delete it and run the same command again "
-            "(reproduce writes it anew), or use another --out"
-        )
+        raise _damaged(path, why)
     return data
 
 
@@ -341,8 +362,8 @@ def _run_parallel(tasks: list[_Task], fns, jobs: int, log) -> list[RunRecord]:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
     ctx = multiprocessing.get_context("spawn")
-    if fns[0] is _default_train:
-        fns = (_default_train_quiet, *fns[1:])
+    if fns[0] is _default_train:  # bars of runs trained at once would interleave
+        fns = (functools.partial(_default_train, progress=False), *fns[1:])
     records: dict[str, RunRecord] = {}
     progress = Progress(tasks, jobs, log)
     pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
@@ -424,11 +445,9 @@ def reproduce(
         raise UserError(f"--out {str(out_dir)!r} is a file, not a directory")
     if profile not in PROFILES:
         raise UserError(f"unknown profile {profile!r}; choose from {', '.join(PROFILES)}")
-    n_seeds = int(seeds if seeds is not None else PROFILES[profile]["seeds"])
+    n_seeds, n_theory = profile_seeds(profile, seeds)
     if not 1 <= n_seeds <= MAX_SEEDS:
         raise UserError(f"--seeds must be between 1 and {MAX_SEEDS}, got {n_seeds}")
-    # --seeds sets both; a profile may give its theory checks more seeds than the paper's runs
-    n_theory = int(seeds if seeds is not None else PROFILES[profile].get("theory_seeds", n_seeds))
     if jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {jobs}")
     figs = parse_only(only)
@@ -446,24 +465,17 @@ def reproduce(
             old_theory = int(old.get("theory_seeds", old_seeds))
             old_wall = float(old.get("wall_s", 0.0))
         except (TypeError, ValueError):
-            raise UserError(
-                f"{manifest_path} is damaged (seeds or wall_s not a number); delete it and run "
-                "the same command again (reproduce writes it anew), or use another --out"
-            ) from None
+            raise _damaged(manifest_path, "seeds or wall_s not a number") from None
         if old.get("profile") != profile or (old_seeds, old_theory) != (n_seeds, n_theory):
             raise UserError(
                 f"{out_dir} holds a reproduction with profile {old.get('profile')!r} and "
-                f"{_seeds_text(old_seeds, old_theory)}; continue it with the same settings or "
+                f"{seeds_text(old_seeds, old_theory)}; continue it with the same settings or "
                 "use another --out"
             )
         manifest["wall_s"] = old_wall
     _write_json(manifest_path, manifest)
 
-    needed: list[str] = []
-    for f in figs:
-        for p in EXPERIMENTS[f][1]:
-            if p not in needed:
-                needed.append(p)
+    needed = presets_for(figs)
     episodes = int(PROFILES[profile]["eval_episodes"])
     mappings: dict[str, dict] = {}
     for preset in needed:

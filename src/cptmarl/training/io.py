@@ -136,8 +136,11 @@ def load_checkpoint(path: str | Path, device: Any = "cpu") -> dict[str, Any]:
     except Exception as exc:  # torch raises RuntimeError, EOFError, zip errors, OSError, ...
         # torch's legacy loader fails on text with bare KeyErrors ('174812789'): a file that
         # does not start like a zip archive (as every torch.save does) is no checkpoint at all
-        with open(path, "rb") as f:
-            zip_like = f.read(2) == b"PK"
+        try:
+            with open(path, "rb") as f:
+                zip_like = f.read(2) == b"PK"
+        except OSError:  # unreadable: torch's own message says why
+            zip_like = True
         why = f"truncated or damaged: {_first_line(exc)}" if zip_like else "not a checkpoint"
         raise UserError(f"checkpoint {name} cannot be read ({why}); {redo}") from None
     if not isinstance(state, dict):
