@@ -1,13 +1,14 @@
-"""Rollout speed of the trainer: all seeds' env copies batched in one VMAS world, or one env
-object per seed stepped in turn (the layout before seed blocks); writes
-benchmarks/results/rollout.md.
+"""Rollout speed of the trainer: all seeds' env copies batched in one VMAS world stepped by the
+batched sphere physics, against one env object per seed stepped by VMAS's own World.step (the
+layout and physics of the issue's measurement); writes benchmarks/results/rollout.md.
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/rollout.py
 
 The work of one iteration of the peers' benchmark: 10 copies x 100 steps of Simple Spread
 (3 agents) per seed, with the actors acting and the replay buffer filling. Frames/s counts
-env-steps of all seeds. Targets: with 5 seeds >= 3x the per-seed-object layout; with 1 seed no
-slower (there the two layouts are the same code path).
+env-steps of all seeds. Targets: with 5 seeds >= 3x the per-seed objects on VMAS's step; with 1
+seed no slower. Both arms share the rest of the rollout (actors, replay, the Spread observations),
+so the speed-up credits only the layout and the physics.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ from cptmarl.training.seed_envs import SeedEnvs  # noqa: E402
 E, STEPS = 10, 100
 
 
-def rollout_frames_per_s(n_seeds: int, batch_seeds: bool, rounds: int) -> float:
+def rollout_frames_per_s(n_seeds: int, batch_seeds: bool, physics: str, rounds: int) -> float:
     config = load_config(
         {
             "env": "spread",
@@ -45,7 +46,8 @@ def rollout_frames_per_s(n_seeds: int, batch_seeds: bool, rounds: int) -> float:
     )
     trainer = Trainer(config)
     env_seeds = list(config.seeds)  # which seeds does not matter for timing
-    envs = SeedEnvs("spread", E, "cpu", env_seeds, dict(config.env_kwargs), batch_seeds)
+    env_kwargs = {**config.env_kwargs, "physics": physics}
+    envs = SeedEnvs("spread", E, "cpu", env_seeds, env_kwargs, batch_seeds)
     trainer.setup = dataclasses.replace(trainer.setup, seed_envs=envs, envs=envs.envs)
     trainer._rollout(0, 0.1)  # warm-up
     best = float("inf")
@@ -75,19 +77,20 @@ def main() -> None:
         "acting, replay filling; best of "
         f"{args.rounds}. Frames/s counts env-steps of all seeds.",
         "",
-        "| seeds | one env per seed (frames/s) | seed blocks, one world (frames/s) | speed-up | "
-        "target |",
-        "|---|---|---|---|---|",
+        "| seeds | one env per seed, VMAS step (frames/s) | seed blocks, VMAS step (frames/s) "
+        "| seed blocks, batched physics (frames/s) | speed-up | target |",
+        "|---|---|---|---|---|---|",
     ]
     for n_seeds in (1, 5):
-        looped = rollout_frames_per_s(n_seeds, False, args.rounds)
-        batched = rollout_frames_per_s(n_seeds, True, args.rounds)
-        target = ">= 3x" if n_seeds > 1 else ">= 0.95x (same code path)"
-        need = 3.0 if n_seeds > 1 else 0.95
+        looped = rollout_frames_per_s(n_seeds, False, "vmas", args.rounds)
+        blocks = rollout_frames_per_s(n_seeds, True, "vmas", args.rounds)
+        batched = rollout_frames_per_s(n_seeds, True, "batched", args.rounds)
+        target = ">= 3x" if n_seeds > 1 else ">= 1x (no slower)"
+        need = 3.0 if n_seeds > 1 else 1.0
         verdict = "met" if batched / looped >= need else "missed"
         lines.append(
-            f"| {n_seeds} | {looped:.0f} | {batched:.0f} | {batched / looped:.2f}x | "
-            f"{target}: {verdict} |"
+            f"| {n_seeds} | {looped:.0f} | {blocks:.0f} | {batched:.0f} | "
+            f"{batched / looped:.2f}x | {target}: {verdict} |"
         )
         print(lines[-1], flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)

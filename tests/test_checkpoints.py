@@ -213,6 +213,34 @@ def test_buffer_state_holds_filled_rows_only_and_restores_sampling_exactly(steps
             assert torch.equal(getattr(a, field), getattr(b, field)), field
 
 
+def test_sample_draws_each_seeds_rows_from_its_own_generator():
+    buf = _filled_buffer(capacity=30, steps=25)
+    batch = buf.sample(9, [torch.Generator().manual_seed(s) for s in (5, 6)])
+    for s, seed in enumerate((5, 6)):
+        idx = torch.randint(buf.size, (9,), generator=torch.Generator().manual_seed(seed))
+        assert torch.equal(batch.obs[s], buf.obs[s, idx])
+        assert torch.equal(batch.next_obs[s], buf.next_obs[s, idx])
+        assert torch.equal(batch.terminated[s], buf.terminated[s, idx])
+        slots = buf.episode_id[s, idx] % buf.capacity
+        assert torch.equal(batch.episode_return[s], buf.episode_table[s, slots])
+
+
+@pytest.mark.parametrize("max_rows", [1, 40, 1 << 14])  # a chunk per batch, some, one chunk
+def test_sample_batches_equal_that_many_samples(max_rows):
+    buf = _filled_buffer(capacity=30, steps=25)
+    gens = [torch.Generator().manual_seed(s) for s in (5, 6)]
+    gens2 = [torch.Generator().manual_seed(s) for s in (5, 6)]
+    together = list(buf.sample_batches(7, 9, gens, max_rows=max_rows))
+    one_by_one = [buf.sample(9, gens2) for _ in range(7)]
+    assert len(together) == 7
+    for a, b in zip(together, one_by_one, strict=True):
+        for field in a.__dataclass_fields__:
+            assert torch.equal(getattr(a, field), getattr(b, field)), field
+            assert getattr(a, field).is_contiguous()
+    for g, g2 in zip(gens, gens2, strict=True):  # the generators were left in the same state
+        assert torch.equal(g.get_state(), g2.get_state())
+
+
 def test_newest_obs_are_the_rows_written_last_across_the_wrap():
     S, E, N, D, A = 2, 3, 2, 4, 1
     buf = ReplayBuffer(S, 10, N, D, A)

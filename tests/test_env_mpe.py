@@ -264,3 +264,12 @@ def test_scenario_also_runs_under_vmas_environment():
     obs, rews, dones, infos = env.step([torch.zeros(2, 2)] * 2)
     assert rews[0].shape == (2,) and "covered_landmarks" in infos[0]
     env.reset_at(1)
+
+
+@pytest.mark.parametrize("kw", [{}, {"n_agents": 1}, {"n_agents": 4, "n_landmarks": 2}])
+def test_spread_batched_observations_equal_per_agent_ones(kw):
+    env = make_env("spread", 5, seed=1, **kw)
+    env.step([torch.rand(5, 2) * 2 - 1 for _ in env.agents])
+    batched = env.scenario.observations()
+    for obs, agent in zip(batched, env.agents, strict=True):
+        assert torch.equal(obs, env.scenario.observation(agent))

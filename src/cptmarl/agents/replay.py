@@ -11,7 +11,7 @@ which time all of that episode's rows have been overwritten too, so a lookup is 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -101,23 +101,48 @@ class ReplayBuffer:
 
     def sample(self, batch_size: int, generators: Sequence[torch.Generator]) -> Batch:
         """``batch_size`` rows per seed, uniformly with replacement (seed s uses generators[s])."""
-        idx = torch.stack(
-            [
-                torch.randint(self.size, (batch_size,), generator=g, device=self.device)
-                for g in generators
-            ]
-        )  # [S, B]
-        s = torch.arange(idx.shape[0], device=self.device).unsqueeze(1)
-        ids = self.episode_id[s, idx] % self.capacity
-        return Batch(
-            obs=self.obs[s, idx],
-            actions=self.actions[s, idx],
-            rewards=self.rewards[s, idx],
-            next_obs=self.next_obs[s, idx],
-            terminated=self.terminated[s, idx],
-            episode_end=self.episode_end[s, idx],
-            episode_return=self.episode_table[s, ids],
-        )
+        return next(self.sample_batches(1, batch_size, generators))
+
+    def sample_batches(
+        self,
+        n_batches: int,
+        batch_size: int,
+        generators: Sequence[torch.Generator],
+        max_rows: int = 1 << 14,
+    ) -> Iterator[Batch]:
+        """The batches of ``n_batches`` calls of :meth:`sample` (the same draws, in the same
+        order), gathered together: one gather per field for every chunk of batches of at most
+        ``max_rows`` rows in all, instead of one per batch. The buffer must not change while
+        the batches are used (a chunk is gathered when its first batch is asked for)."""
+        S = len(generators)
+        per_chunk = max(1, max_rows // (S * batch_size))
+        s = torch.arange(S, device=self.device).view(1, S, 1)
+        for start in range(0, n_batches, per_chunk):
+            k = min(per_chunk, n_batches - start)
+            idx = torch.stack(
+                [
+                    torch.stack(
+                        [
+                            torch.randint(self.size, (batch_size,), generator=g, device=self.device)
+                            for _ in range(k)
+                        ]
+                    )
+                    for g in generators
+                ],
+                dim=1,
+            )  # [k, S, B]: batch-major, so that batch u is a contiguous [S, B, ...] block
+            ids = self.episode_id[s, idx] % self.capacity
+            fields = {
+                "obs": self.obs[s, idx],
+                "actions": self.actions[s, idx],
+                "rewards": self.rewards[s, idx],
+                "next_obs": self.next_obs[s, idx],
+                "terminated": self.terminated[s, idx],
+                "episode_end": self.episode_end[s, idx],
+                "episode_return": self.episode_table[s, ids],
+            }
+            for u in range(k):
+                yield Batch(**{name: f[u] for name, f in fields.items()})
 
     def newest_obs(self, n: int) -> torch.Tensor:
         """The observations ``[S, n, N, D]`` of the ``n`` rows written last, oldest first."""

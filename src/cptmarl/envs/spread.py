@@ -19,6 +19,7 @@ from cptmarl.envs.vmas_scenario import (
     BLUE,
     GREY,
     LANDMARK,
+    PHYSICS,
     SeededScenario,
     VmasTaskEnv,
     stacked_positions,
@@ -50,6 +51,9 @@ class SpreadConfig:
     #: Max speed (None: unlimited, as in MPE).
     max_speed: float | None = None
     substeps: int = 1
+    #: "batched": VMAS's World.step as a few batched tensor ops (cptmarl.envs.sphere_physics,
+    #: the same numbers, about twice as fast); "vmas": VMAS's own step.
+    physics: str = "batched"
 
     def __post_init__(self) -> None:
         require_int("n_agents", self.n_agents, 1)
@@ -57,6 +61,7 @@ class SpreadConfig:
             require_int("n_landmarks", self.n_landmarks, 1)
         require_int("max_steps", self.max_steps, 1)
         require_int("substeps", self.substeps, 1)
+        require_choice("physics", self.physics, PHYSICS)
         require_choice("reward", self.reward, SPREAD_REWARDS)
         require_float("d_cov", self.d_cov, 0.0)
         if self.d_coll is not None:
@@ -81,6 +86,7 @@ class SpreadScenario(SeededScenario):
     """Cooperative navigation (MPE ``simple_spread``): N agents should cover M landmarks."""
 
     config_cls = SpreadConfig
+    _others: tuple[torch.Tensor, torch.Tensor] | None = None
 
     def _build(self, world: World) -> None:
         c: SpreadConfig = self.config
@@ -134,6 +140,22 @@ class SpreadScenario(SeededScenario):
         parts += [lm.state.pos - agent.state.pos for lm in self.world.landmarks]
         parts += [o.state.pos - agent.state.pos for o in self.world.agents if o is not agent]
         return torch.cat(parts, dim=-1)
+
+    def observations(self) -> list[torch.Tensor]:
+        """:meth:`observation` of every agent at once (the same numbers, a few ops per step)."""
+        agents = stacked_positions(self.world.agents)  # [B, N, 2]
+        vel = torch.stack([a.state.vel for a in self.world.agents], dim=1)
+        marks = stacked_positions(self.world.landmarks)  # [B, M, 2]
+        to_marks = marks.unsqueeze(1) - agents.unsqueeze(2)  # [B, N, M, 2]
+        N = agents.shape[1]
+        if self._others is None or self._others[0].device != agents.device:
+            # row i: the agents other than i, in order
+            j = torch.tensor([[j for j in range(N) if j != i] for i in range(N)], dtype=torch.long)
+            self._others = (torch.arange(N).unsqueeze(1).to(agents.device), j.to(agents.device))
+        i, j = self._others
+        to_others = agents[:, j] - agents[:, i]  # [B, N, N - 1, 2]
+        obs = torch.cat([vel, agents, to_marks.flatten(2), to_others.flatten(2)], dim=-1)
+        return list(obs.unbind(1))
 
     def circles(self, env_index: int, pos: dict[str, torch.Tensor] | None = None) -> list[Circle]:
         c: SpreadConfig = self.config

@@ -11,6 +11,7 @@ from vmas.simulator.core import Agent, Landmark, Sphere, World
 from cptmarl.envs._util import (
     build_config,
     require_bool,
+    require_choice,
     require_float,
     require_int,
 )
@@ -18,6 +19,7 @@ from cptmarl.envs.render import Circle
 from cptmarl.envs.vmas_scenario import (
     GREEN,
     GREY,
+    PHYSICS,
     RED,
     SeededScenario,
     VmasTaskEnv,
@@ -49,6 +51,9 @@ class TagConfig:
     prey_max_speed: float = 1.3
     #: Physics sub-steps per step (1 as in MPE; VMAS's own simple_tag uses 10).
     substeps: int = 1
+    #: "batched": VMAS's World.step as a few batched tensor ops (cptmarl.envs.sphere_physics,
+    #: the same numbers, about twice as fast); "vmas": VMAS's own step.
+    physics: str = "batched"
 
     def __post_init__(self) -> None:
         require_int("num_predators", self.num_predators, 1)
@@ -56,6 +61,7 @@ class TagConfig:
         require_int("num_obstacles", self.num_obstacles, 0)
         require_int("max_steps", self.max_steps, 1)
         require_int("substeps", self.substeps, 1)
+        require_choice("physics", self.physics, PHYSICS)
         require_float("tag_reward", self.tag_reward)
         require_bool("prey_boundary_penalty", self.prey_boundary_penalty)
         for name in (

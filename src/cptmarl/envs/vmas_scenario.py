@@ -43,6 +43,7 @@ from cptmarl.envs._util import (
 )
 from cptmarl.envs.base import Obs, StepResult, check_actions
 from cptmarl.envs.render import Circle, draw_circles, save_png_array
+from cptmarl.envs.sphere_physics import SpherePhysics, unsupported
 from cptmarl.errors import UserError
 
 # Colours of the drawn entities.
@@ -51,6 +52,9 @@ GREEN = (0.30, 0.75, 0.35)
 BLUE = (0.30, 0.45, 0.85)
 GREY = (0.25, 0.25, 0.25)
 LANDMARK = (0.55, 0.55, 0.55)
+
+#: The ``physics`` option of our VMAS scenarios (see :mod:`cptmarl.envs.sphere_physics`).
+PHYSICS = ("batched", "vmas")
 
 
 class SeededScenario(BaseScenario):
@@ -116,6 +120,10 @@ class SeededScenario(BaseScenario):
                 pos = entity.state.pos.clone()
                 pos[int(env_index)] = self._uniform(1, half, block)[0]
                 entity.state.pos = pos
+
+    def observations(self) -> list[torch.Tensor]:
+        """Every agent's ``observation``, in agent order (a scenario may batch them)."""
+        return [self.observation(a) for a in self.world.agents]
 
     # VMAS calls reward(agent) once per agent after each step: compute all at the first agent.
     def rewards_and_metrics(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -188,9 +196,16 @@ class VmasTaskEnv:
         self._final_steps = torch.zeros_like(self.steps)
         self.scenario.env_reset_world_at(None)
         self.obs_dims = [int(o.shape[1]) for o in self._obs()]
+        # VMAS's World.step, batched over entities where the world allows it (same numbers)
+        self.physics = None
+        if getattr(config, "physics", "vmas") == "batched" and not unsupported(
+            self.world, self.scenario
+        ):
+            self.physics = SpherePhysics(self.world)
+            self._u_multiplier = torch.stack([a.action.u_multiplier_tensor for a in self.agents])
 
     def _obs(self) -> Obs:
-        return [self.scenario.observation(a).to(torch.float32) for a in self.agents]
+        return [o.to(torch.float32) for o in self.scenario.observations()]
 
     @property
     def generator(self) -> torch.Generator:
@@ -219,12 +234,17 @@ class VmasTaskEnv:
     def step(self, actions: Obs) -> StepResult:
         check_actions(self, actions)
         check_finite_actions(self.agent_names, actions)
-        for agent, act in zip(self.agents, actions, strict=True):
-            u = act.detach().to(self.device, torch.float32).clamp(-1.0, 1.0)
-            agent.action.u = u * agent.action.u_multiplier_tensor
-            self.scenario.env_process_action(agent)
-        self.scenario.pre_step()
-        self.world.step()
+        if self.physics is not None:
+            u = torch.stack([a.detach() for a in actions], dim=1).to(self.device, torch.float32)
+            self.scenario.pre_step()
+            self.physics.step(u.clamp(-1.0, 1.0) * self._u_multiplier)
+        else:
+            for agent, act in zip(self.agents, actions, strict=True):
+                u = act.detach().to(self.device, torch.float32).clamp(-1.0, 1.0)
+                agent.action.u = u * agent.action.u_multiplier_tensor
+                self.scenario.env_process_action(agent)
+            self.scenario.pre_step()
+            self.world.step()
         self.scenario.post_step()
         self.steps += 1
         self.scenario._cache = None

@@ -194,7 +194,8 @@ class Rollout:
     """Per-seed sums over the episodes that ended in an iteration's rollout.
 
     return_sum, return_sq_sum: ``[S, N]`` undiscounted returns (and squares); episodes: ``[S]``;
-    metric_sum / metric_end: env metric name -> ``[S]`` sum over all steps / over last steps.
+    metric_sum / metric_end: env metric name -> ``[S]`` sum over all steps / over episodes' last
+    steps (metric_end is empty when no episode ended).
     """
 
     return_sum: torch.Tensor
@@ -292,13 +293,18 @@ class Trainer:
                 ended,
                 episode_id,
             )
+            for name, m in step.metrics.items():  # [S, E]
+                metric_sum[name] = metric_sum.get(name, 0.0) + m.sum(1)
+            obs = next_obs
+            # Most steps end no episode: then what follows would add zeros and multiply by ones.
+            if not bool(ended.any()):
+                continue
             self.buffer.finish_episodes(ended, episode_id, disc_return)
             endf = ended.to(torch.float32)
             ep_sum += (undisc_return * endf.unsqueeze(-1)).sum(1)
             ep_sq += (undisc_return.pow(2) * endf.unsqueeze(-1)).sum(1)
             ep_count += endf.sum(1)
-            for name, m in step.metrics.items():  # [S, E]
-                metric_sum[name] = metric_sum.get(name, 0.0) + m.sum(1)
+            for name, m in step.metrics.items():
                 metric_end[name] = metric_end.get(name, 0.0) + (m * endf).sum(1)
             # Start new episodes where one ended (the env has already reset those copies).
             new_ids = self.episodes_started + torch.cumsum(ended.long(), dim=1) - 1
@@ -308,7 +314,6 @@ class Trainer:
             disc_return *= keep
             undisc_return *= keep
             discount = torch.where(ended.unsqueeze(-1), torch.ones_like(discount), discount)
-            obs = next_obs
         return Rollout(ep_sum, ep_sq, ep_count, metric_sum, metric_end)
 
     def _updates(self, it: int) -> dict[str, torch.Tensor]:
@@ -321,8 +326,10 @@ class Trainer:
         clipped = torch.zeros((), device=dev, dtype=torch.long)
         n = 0
         if self.buffer.size >= cfg.batch_size:
-            for _ in range(cfg.updates_per_iteration):
-                batch = self.buffer.sample(cfg.batch_size, self.replay_gens)
+            batches = self.buffer.sample_batches(
+                cfg.updates_per_iteration, cfg.batch_size, self.replay_gens
+            )
+            for batch in batches:
                 out = learner.update(batch, train_actor=it >= cfg.actor_warmup)
                 for k in acc:
                     acc[k] += out[k]
@@ -363,7 +370,8 @@ class Trainer:
             cols[f"return_std/{name}"] = std[:, i]
         for m in rollout.metric_sum:
             cols[f"env/{m}"] = rollout.metric_sum[m] / steps
-            cols[f"env/{m}@end"] = rollout.metric_end[m] / ep_count.clamp(min=1)
+            # no entry when no episode ended this iteration
+            cols[f"env/{m}@end"] = rollout.metric_end.get(m, 0.0) / ep_count.clamp(min=1)
         for key, prefix in (
             ("phi", "phi"),
             ("scale", "scale"),
