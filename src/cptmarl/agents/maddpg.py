@@ -303,7 +303,12 @@ class CPTMADDPG:
 
     @functools.cached_property
     def _compiled_update(self):
-        return torch.compile(self._no_grad_update, fullgraph=True, dynamic=False)
+        # cpp_wrapper: the graph's kernels are called from generated C++, not Python (measured
+        # in benchmarks/results/learner.md); its first compile takes longer, later runs hit
+        # inductor's cache
+        return torch.compile(
+            self._no_grad_update, fullgraph=True, dynamic=False, options={"cpp_wrapper": True}
+        )
 
     def _no_grad_update(self, batch: Batch, train_actor: bool, adam: dict) -> dict:
         # torch.func.grad inside ignores the outer no_grad; without it AOTAutograd would also

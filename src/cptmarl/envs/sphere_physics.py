@@ -1,19 +1,19 @@
 """VMAS's ``World.step`` for worlds of spheres, as a handful of batched tensor ops.
 
 VMAS steps a world entity by entity and pair by pair in Python: for Simple Spread with 3 agents
-that is about 150 small tensor ops per step, most of a rollout's time at 10 copies.
+that is about a hundred small tensor ops per step, a quarter of a rollout's time at 10 copies.
 :class:`SpherePhysics` does the same arithmetic on stacked ``[B, K, 2]`` positions and velocities
 (``K`` entities): action forces, the soft contact forces of every colliding pair, drag, the
 velocity update, the speed limit and the position update, for each substep.
 
 It applies only to the worlds our scenarios build (:func:`unsupported` says why another one is
 not): sphere entities, no joints, friction, gravity, action noise, action scripts or world bounds,
-holonomic agents whose force is their action. The result equals VMAS's up to float rounding
-(forces are summed in the same order, but VMAS's elementwise kernels see tensors of other shapes,
-so a transcendental may differ in its last bit); ``tests/test_sphere_physics.py`` checks it step
-by step against ``World.step``. The entities' ``state.pos``/``state.vel`` stay the source of
-truth, so resets, observations and rendering are unchanged. Rotation is not integrated: no
-scenario of ours reads it.
+holonomic agents whose force is their action. Each force is VMAS's elementwise arithmetic in
+VMAS's order, and an agent's contact forces are added in VMAS's order of pairs, so the results
+are VMAS's bit for bit: ``tests/test_sphere_physics.py`` checks whole episodes with contacts
+against ``World.step``. The entities' ``state.pos``/``state.vel`` stay the source of
+truth, so resets, observations and rendering are unchanged. Not written: rotations (never
+integrated) and the agents' ``action.u`` and ``state.force``, which no scenario of ours reads.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ entities of ``Sphere`` shape, drag 0.25, dt 0.1, contact force 100 — the const
 MPE. Our scenarios define the worlds, the initial positions, observations and rewards; the
 wrapper :class:`VmasTaskEnv` drives the world directly (``scenario.env_make_world``,
 ``scenario.env_process_action``, ``world.step``) and adds the batched interface of
-:mod:`cptmarl.envs.base` with same-step auto-reset.
+:mod:`cptmarl.envs.base` with same-step auto-reset. With ``physics: batched`` (the default) the
+world is stepped by :mod:`cptmarl.envs.sphere_physics` instead, which gives the same numbers.
 
 Randomness: the initial positions come from the environment's own CPU ``torch.Generator``s.
 With ``seed`` a list of S seeds, the copies form S equal blocks (seed blocks), block k drawing
@@ -235,7 +236,7 @@ class VmasTaskEnv:
         check_actions(self, actions)
         check_finite_actions(self.agent_names, actions)
         if self.physics is not None:
-            u = torch.stack([a.detach() for a in actions], dim=1).to(self.device, torch.float32)
+            u = torch.stack([a.detach().to(self.device, torch.float32) for a in actions], dim=1)
             self.scenario.pre_step()
             self.physics.step(u.clamp(-1.0, 1.0) * self._u_multiplier)
         else:
