@@ -94,6 +94,15 @@ def _with_adam(learner: CPTMADDPG, **adam_kw) -> CPTMADDPG:
     return learner
 
 
+def _with_inductor(learner: CPTMADDPG, options: dict) -> CPTMADDPG:
+    """``learner`` whose compiled update uses other inductor ``options`` (it is a cached
+    property: setting the instance's entry first replaces what it would build)."""
+    learner.__dict__["_compiled_update"] = torch.compile(
+        learner._no_grad_update, fullgraph=True, dynamic=False, options=options
+    )
+    return learner
+
+
 def lever_rows(B: int, repeats: int) -> list[str]:
     """Levers tried on the cpt update (1 seed), each against today's learner, interleaved."""
     batch = random_batch(1, B, torch.Generator().manual_seed(0))
@@ -106,6 +115,19 @@ def lever_rows(B: int, repeats: int) -> list[str]:
         "torch.compile(update), inductor": lambda: torch.compile(make_learner(1, "cpt").update),
         "compile: true (one graph: torch.func gradients, Adam on tensors)": lambda: (
             make_learner(1, "cpt", compile=True).update
+        ),
+        "compile: true with inductor's Python wrapper (no cpp_wrapper)": lambda: (
+            _with_inductor(make_learner(1, "cpt", compile=True), {}).update
+        ),
+        "compile: true + max-autotune (inductor's C++ GEMM templates)": lambda: (
+            _with_inductor(
+                make_learner(1, "cpt", compile=True),
+                {
+                    "cpp_wrapper": True,
+                    "max_autotune": True,
+                    "max_autotune_gemm_backends": "CPP,ATEN",
+                },
+            ).update
         ),
     }
     times: dict[str, list[float]] = {k: [] for k in arms}
@@ -275,21 +297,24 @@ def main() -> None:
             f"{'met' if ratio <= 1.5 else 'missed'})"
         )
     lines += ["", *summaries]
-    torch.set_num_threads(1)
     lines += [
         "",
-        "## Levers (cpt update, batch 128, 1 seed, 1 torch thread)",
+        "## Levers (cpt update, batch 128, 1 seed, 1 and 2 torch threads)",
         "",
         "Each lever against the learner as shipped (fused Adam, eager), best of 3 interleaved "
         "rounds. torch.compile of the eager update breaks its graph at each backward and "
         "optimiser step, so the compiled pieces add guards and calls instead of removing them; "
         "`compile: true` traces the whole update as one graph instead (gradients by torch.func, "
-        "Adam as tensor arithmetic on the optimisers' own state).",
+        "Adam as tensor arithmetic on the optimisers' own state), whose kernels inductor's "
+        "C++ wrapper (`cpp_wrapper`) calls. A first call includes its compile (less where "
+        "inductor's cache already holds the graph).",
         "",
         "| lever | torch threads | update (ms) | / as shipped | first call (s) |",
         "|---|---|---|---|---|",
-        *lever_rows(128, args.repeats),
     ]
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        lines += lever_rows(128, args.repeats)
     torch.set_num_threads(args.threads)
     if not args.skip_run:
         torch.set_num_threads(1)

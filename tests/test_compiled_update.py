@@ -88,6 +88,16 @@ def test_compiled_update_agrees_with_eager(case):
     assert all(float(s["step"]) == 3 * 3 for s in opt.state.values())
 
 
+@pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler on the CPU")
+def test_many_compiled_learners_in_one_process():
+    """A sweep worker or a serial reproduction trains run after run in one process: each
+    learner's graph is its own, so none hits dynamo's recompile limit (8 per code object)."""
+    for seed in range(9):
+        t = Trainer(config("cpt", compile=True, actor_warmup=0, seeds=[seed]))
+        t.run_iteration()
+        assert t.setup.learner._compiled_once
+
+
 def test_compile_with_quantile_critics_is_a_clear_error():
     with pytest.raises(UserError, match="compile: true does not work with distribution: quantile"):
         load_config({"env": "auction", "variant": "distributional", "compile": True})

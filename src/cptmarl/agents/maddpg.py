@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import types
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -303,11 +304,22 @@ class CPTMADDPG:
 
     @functools.cached_property
     def _compiled_update(self):
+        # Dynamo keeps its compiled graphs on the code object they start from, guarded by the
+        # identity of this learner's networks: with one code object for every learner, the
+        # ninth compiled learner in a process (a sweep worker, a serial reproduction) would hit
+        # its recompile limit, and dead learners' graphs would pile up. So each learner gets a
+        # code object of its own (the same bytecode); inductor's cache still shares the kernels.
+        method = type(self)._no_grad_update
+        own = types.FunctionType(
+            method.__code__.replace(), method.__globals__, method.__name__, method.__defaults__
+        )
         # cpp_wrapper: the graph's kernels are called from generated C++, not Python (measured
-        # in benchmarks/results/learner.md); its first compile takes longer, later runs hit
-        # inductor's cache
+        # in benchmarks/results/learner.md); its first compile takes longer
         return torch.compile(
-            self._no_grad_update, fullgraph=True, dynamic=False, options={"cpp_wrapper": True}
+            types.MethodType(own, self),
+            fullgraph=True,
+            dynamic=False,
+            options={"cpp_wrapper": True},
         )
 
     def _no_grad_update(self, batch: Batch, train_actor: bool, adam: dict) -> dict:
