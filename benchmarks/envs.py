@@ -74,13 +74,20 @@ def main() -> None:
 
     load_before = os.getloadavg()
     rows = []
-    configs = [(name, n, {}) for name in ("auction", "tag", "spread") for n in NUM_ENVS]
-    for name, n, kw in configs:
+    # tag/spread step with the batched sphere physics by default; "physics: vmas" rows time
+    # VMAS's own World.step on the same scenarios (the same numbers, bit for bit)
+    configs = [(name, name, n, {}) for name in ("auction", "tag", "spread") for n in NUM_ENVS]
+    configs += [
+        (f"{name}, physics: vmas", name, n, {"physics": "vmas"})
+        for name in ("tag", "spread")
+        for n in NUM_ENVS
+    ]
+    for label, name, n, kw in configs:
         env = make_env(name, n, seed=0, **kw)
         sps = bench(env, args.seconds)
-        rows.append((name, n, env.n_agents, sps))
+        rows.append((label, n, env.n_agents, sps))
         print(
-            f"{name:28s} num_envs={n:5d}  {sps:10.1f} steps/s  {sps * n * env.n_agents:14.0f} "
+            f"{label:28s} num_envs={n:5d}  {sps:10.1f} steps/s  {sps * n * env.n_agents:14.0f} "
             "agent-steps/s",
             flush=True,
         )
@@ -135,6 +142,10 @@ def main() -> None:
         "|---|---:|---:|---:|---:|---:|",
     ]
     notes = [
+        "",
+        "tag and spread step with the batched sphere physics (`physics: batched`, the default); "
+        "their `physics: vmas` rows step the same scenarios with VMAS's own `World.step`, which "
+        "gives the same numbers bit for bit (`tests/test_sphere_physics.py`).",
         "",
         "Reference rows: VMAS's own scenarios through `vmas.make_env` (simple_tag uses 10 physics "
         "sub-steps and walls; ours 1 sub-step like MPE), and the PettingZoo adapter around "

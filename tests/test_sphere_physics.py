@@ -8,7 +8,7 @@ import torch
 from vmas.simulator.core import Box, Landmark
 
 from cptmarl.envs import make_env
-from cptmarl.envs.sphere_physics import unsupported
+from cptmarl.envs.sphere_physics import SpherePhysics, unsupported
 from cptmarl.errors import UserError
 
 torch.set_num_threads(1)
@@ -32,12 +32,10 @@ def _contacts(env) -> int:
     return int(hits.sum())
 
 
-@pytest.mark.parametrize("name,kwargs", CASES)
-def test_batched_physics_equals_vmas_step_bit_for_bit(name, kwargs):
-    E, steps = 16, 250  # past two auto-resets (episodes of 100 steps)
-    vmas = make_env(name, E, seed=3, physics="vmas", **kwargs)
-    batched = make_env(name, E, seed=3, physics="batched", **kwargs)
-    assert vmas.physics is None and batched.physics is not None
+def _assert_same_episodes(vmas, batched, steps: int = 250) -> None:
+    """Step both envs with the same random actions (past two auto-resets at 100 steps per
+    episode); observations, rewards, positions and velocities must be equal, bit for bit."""
+    E = vmas.num_envs
     gen = torch.Generator().manual_seed(0)
     contacts = 0
     for _ in range(steps):
@@ -50,6 +48,25 @@ def test_batched_physics_equals_vmas_step_bit_for_bit(name, kwargs):
             assert torch.equal(ea.state.vel, eb.state.vel)
         contacts += _contacts(vmas)
     assert contacts > 50  # the contact forces were exercised, not only free flight
+
+
+@pytest.mark.parametrize("name,kwargs", CASES)
+def test_batched_physics_equals_vmas_step_bit_for_bit(name, kwargs):
+    vmas = make_env(name, 16, seed=3, physics="vmas", **kwargs)
+    batched = make_env(name, 16, seed=3, physics="batched", **kwargs)
+    assert vmas.physics is None and batched.physics is not None
+    _assert_same_episodes(vmas, batched)
+
+
+def test_contact_partners_that_are_not_a_suffix_of_the_entities():
+    """Spread's partners are its agents, Tag's every entity (both a view of the stacked
+    positions); with one obstacle of three not colliding they are gathered by index."""
+    envs = [make_env("tag", 16, seed=3, physics=p, num_obstacles=3) for p in ("vmas", "batched")]
+    for env in envs:
+        env.world.landmarks[1]._collide = False  # VMAS has no setter
+    envs[1].physics = SpherePhysics(envs[1].world)
+    assert isinstance(envs[1].physics.partner_rows, torch.Tensor)
+    _assert_same_episodes(*envs)
 
 
 def test_worlds_outside_the_batched_subset_keep_vmas_step():

@@ -62,8 +62,9 @@ class SpherePhysics:
     """One ``World.step`` of a supported world (see :func:`unsupported`), batched over entities.
 
     Entity ``k`` is ``world.entities[k]`` (VMAS's order: landmarks, then agents); the agents are
-    the movable entities, the last ``N``. The pair mask is VMAS's ``collides`` without its
-    per-step proximity test (a pair too far apart gets exactly zero force either way).
+    the movable entities, the last ``N``; an agent's ``P`` contact partners are the entities it
+    may collide with. The pair mask is VMAS's ``collides`` without its per-step proximity test
+    (a pair too far apart gets exactly zero force either way).
     """
 
     def __init__(self, world: World) -> None:
@@ -83,35 +84,44 @@ class SpherePhysics:
             [math.inf if a.max_speed is None else a.max_speed for a in self.agents]
         )
         self.limited = any(a.max_speed is not None for a in self.agents)
+        pairs = [
+            [
+                a is not b
+                and a.collides(b)
+                and b.collides(a)
+                and (a.movable or a.rotatable or b.movable or b.rotatable)
+                for b in self.entities
+            ]
+            for a in self.agents
+        ]
+        # contact partners: the entities some agent collides with, in entity order (Spread:
+        # the agents alone; Tag: obstacles and agents). Only entities from `lo` on are stacked.
+        partners = [k for k in range(K) if any(row[k] for row in pairs)]
+        self.any_pairs = bool(partners)
+        self.partner_rows: slice | torch.Tensor  # rows of the stacked entities
+        if not partners:
+            self.lo, self.partner_rows = self.first_agent, slice(0, 0)
+        elif partners == list(range(partners[0], K)):  # a suffix: a view, no gather
+            self.lo = min(partners[0], self.first_agent)
+            self.partner_rows = slice(partners[0] - self.lo, None)
+        else:
+            self.lo, self.partner_rows = 0, torch.tensor(partners, device=dev)
         # float32 radii summed in float32, as VMAS does (torch.tensor(r_a) + torch.tensor(r_b));
         # -inf where a pair does not collide, so that its force is masked off below
         radius = torch.tensor([e.shape.radius for e in self.entities], dtype=f32, device=dev)
-        dist_min = radius[self.first_agent :].view(N, 1) + radius.view(1, K)  # [N, K]
-        pairs = torch.tensor(
-            [
-                [
-                    a is not b
-                    and a.collides(b)
-                    and b.collides(a)
-                    and (a.movable or a.rotatable or b.movable or b.rotatable)
-                    for b in self.entities
-                ]
-                for a in self.agents
-            ],
-            device=dev,
-        )
-        self.dist_min = torch.where(pairs, dist_min, -math.inf)
-        self.any_pairs = bool(pairs.any())
+        dist_min = radius[self.first_agent :].view(N, 1) + radius[partners].view(1, -1)
+        collide = torch.tensor(pairs, device=dev)[:, partners]  # [N, P]
+        self.dist_min = torch.where(collide, dist_min, -math.inf)
         self.sub_dt, self.substeps = world._sub_dt, world._substeps
         self.contact_force, self.margin = world._collision_force, world._contact_margin
         self._zero = torch.tensor(0.0, dtype=f32, device=dev)
 
-    def _contact_forces(self, agent_pos: torch.Tensor, pos: torch.Tensor) -> torch.Tensor:
-        """Force ``[B, N, K, 2]`` on agent i from its contact with entity j: VMAS's
+    def _contact_forces(self, agent_pos: torch.Tensor, partner_pos: torch.Tensor) -> torch.Tensor:
+        """Force ``[B, N, P, 2]`` on agent i from its contact with partner j: VMAS's
         ``_get_constraint_forces`` for a repulsive pair, from either side (``-f`` of the pair
         (j, i) is exactly ``f`` of (i, j), since ``delta`` only changes sign)."""
-        delta = agent_pos.unsqueeze(2) - pos.unsqueeze(1)  # pos_i - pos_j
-        dist = torch.linalg.vector_norm(delta, dim=-1)  # [B, N, K]
+        delta = agent_pos.unsqueeze(2) - partner_pos.unsqueeze(1)  # pos_i - pos_j
+        dist = torch.linalg.vector_norm(delta, dim=-1)  # [B, N, P]
         k = self.margin
         penetration = torch.logaddexp(self._zero, (self.dist_min - dist) / k) * k
         force = (
@@ -123,14 +133,16 @@ class SpherePhysics:
     def step(self, actions: torch.Tensor) -> None:
         """Advance the world by one step; ``actions`` ``[B, N, 2]``: the agents' forces (the
         ``action.u`` VMAS would use, already scaled), in ``world.agents`` order."""
-        pos = torch.stack([e.state.pos for e in self.entities], dim=1)  # [B, K, 2]
+        pos = torch.stack([e.state.pos for e in self.entities[self.lo :]], dim=1)  # [B, K - lo, 2]
         vel = torch.stack([a.state.vel for a in self.agents], dim=1)  # [B, N, 2]
-        agent_pos = pos[:, self.first_agent :]
+        fixed = self.first_agent - self.lo  # the stacked entities before the agents
+        agent_pos = pos[:, fixed:]
         for substep in range(self.substeps):
             force = actions
             if self.any_pairs:
-                # VMAS adds agent i's pair forces in the order j = 0, 1, ..., K - 1
-                contact = self._contact_forces(agent_pos, pos)
+                # VMAS adds agent i's pair forces in entity order (a pair that cannot collide
+                # adds nothing there, and exactly zero here)
+                contact = self._contact_forces(agent_pos, pos[:, self.partner_rows])
                 for j in range(contact.shape[2]):
                     force = force + contact[:, :, j]
             if substep == 0:
@@ -141,7 +153,7 @@ class SpherePhysics:
                 vel = torch.where(norm > self.max_speed, (vel / norm) * self.max_speed, vel)
             agent_pos = agent_pos + vel * self.sub_dt
             if substep + 1 < self.substeps:
-                pos = torch.cat([pos[:, : self.first_agent], agent_pos], dim=1)
+                pos = torch.cat([pos[:, :fixed], agent_pos], dim=1)
         for i, a in enumerate(self.agents):
             a.state.pos = agent_pos[:, i]
             a.state.vel = vel[:, i]
