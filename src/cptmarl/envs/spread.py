@@ -86,7 +86,7 @@ class SpreadScenario(SeededScenario):
     """Cooperative navigation (MPE ``simple_spread``): N agents should cover M landmarks."""
 
     config_cls = SpreadConfig
-    _others: tuple[torch.Tensor, torch.Tensor] | None = None
+    _pair_index: tuple[torch.Tensor, ...] | None = None
 
     def _build(self, world: World) -> None:
         c: SpreadConfig = self.config
@@ -116,14 +116,14 @@ class SpreadScenario(SeededScenario):
 
     def rewards_and_metrics(self) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         c: SpreadConfig = self.config
-        agents = stacked_positions(self.world.agents)  # [B, N, 2]
-        marks = stacked_positions(self.world.landmarks)  # [B, M, 2]
-        d_al = torch.linalg.vector_norm(agents.unsqueeze(2) - marks.unsqueeze(1), dim=-1)
-        nearest = d_al.min(dim=1).values  # [B, M]
+        M = c.num_landmarks
+        pos = stacked_positions(self.world.entities)  # [B, M + N, 2]: landmarks, then agents
+        agents = pos[:, M:]
+        # agent-to-entity distances, landmarks and agents in one go: [B, N, M + N]
+        dist = torch.linalg.vector_norm(agents.unsqueeze(2) - pos.unsqueeze(1), dim=-1)
+        nearest = dist[:, :, :M].min(dim=1).values  # [B, M]
         covered = (nearest < c.d_cov).to(torch.float32).sum(dim=1)  # [B]
-        d_aa = torch.linalg.vector_norm(agents.unsqueeze(2) - agents.unsqueeze(1), dim=-1)
-        eye = torch.eye(c.n_agents, dtype=torch.bool, device=agents.device)
-        coll = (d_aa < c.collision_distance) & ~eye  # [B, N, N]
+        coll = (dist[:, :, M:] < c.collision_distance) & self._pairs(agents.device)[2]
         own = coll.to(torch.float32).sum(dim=2)  # [B, N]
         team = covered if c.reward == "cover" else -nearest.sum(dim=1)
         rewards = team.unsqueeze(1) - c.collision_penalty * own
@@ -133,6 +133,16 @@ class SpreadScenario(SeededScenario):
             "landmark_distance": nearest.sum(dim=1),
         }
         return rewards, metrics
+
+    def _pairs(self, device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(i [N, 1], j [N, N - 1], other [N, N])``: row i of ``j`` lists the agents other
+        than i in order; ``other`` is True off the diagonal. Made once per device."""
+        if self._pair_index is None or self._pair_index[0].device != device:
+            N = self.config.n_agents
+            j = torch.tensor([[j for j in range(N) if j != i] for i in range(N)], dtype=torch.long)
+            other = ~torch.eye(N, dtype=torch.bool)
+            self._pair_index = tuple(t.to(device) for t in (torch.arange(N).unsqueeze(1), j, other))
+        return self._pair_index
 
     def observation(self, agent: Agent) -> torch.Tensor:
         # MPE order without the (always zero) communication channel
@@ -147,12 +157,7 @@ class SpreadScenario(SeededScenario):
         vel = torch.stack([a.state.vel for a in self.world.agents], dim=1)
         marks = stacked_positions(self.world.landmarks)  # [B, M, 2]
         to_marks = marks.unsqueeze(1) - agents.unsqueeze(2)  # [B, N, M, 2]
-        N = agents.shape[1]
-        if self._others is None or self._others[0].device != agents.device:
-            # row i: the agents other than i, in order
-            j = torch.tensor([[j for j in range(N) if j != i] for i in range(N)], dtype=torch.long)
-            self._others = (torch.arange(N).unsqueeze(1).to(agents.device), j.to(agents.device))
-        i, j = self._others
+        i, j, _ = self._pairs(agents.device)
         to_others = agents[:, j] - agents[:, i]  # [B, N, N - 1, 2]
         obs = torch.cat([vel, agents, to_marks.flatten(2), to_others.flatten(2)], dim=-1)
         return list(obs.unbind(1))

@@ -33,7 +33,10 @@ class SeedStep(NamedTuple):
 
 def _pad(obs: Sequence[torch.Tensor], width: int) -> torch.Tensor:
     """Per-agent ``[B, d_i]`` observations -> ``[N, B, width]``."""
-    return torch.stack([torch.nn.functional.pad(o, (0, width - o.shape[-1])) for o in obs])
+    pad = torch.nn.functional.pad
+    return torch.stack(
+        [o if o.shape[-1] == width else pad(o, (0, width - o.shape[-1])) for o in obs]
+    )
 
 
 class SeedEnvs:
