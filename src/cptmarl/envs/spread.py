@@ -52,7 +52,7 @@ class SpreadConfig:
     max_speed: float | None = None
     substeps: int = 1
     #: "batched": VMAS's World.step as a few batched tensor ops (cptmarl.envs.sphere_physics:
-    #: the same numbers, 1.6-1.9x faster at 10-50 copies); "vmas": VMAS's own step.
+    #: the same numbers, faster; benchmarks/results/envs.md); "vmas": VMAS's own step.
     physics: str = "batched"
 
     def __post_init__(self) -> None:
