@@ -63,8 +63,8 @@ class SpherePhysics:
 
     Entity ``k`` is ``world.entities[k]`` (VMAS's order: landmarks, then agents); the agents are
     the movable entities, the last ``N``; an agent's ``P`` contact partners are the entities it
-    may collide with. The pair mask is VMAS's ``collides`` without its per-step proximity test
-    (a pair too far apart gets exactly zero force either way).
+    may collide with (a pair too far apart gets exactly zero force, as VMAS's per-step proximity
+    test would give).
     """
 
     def __init__(self, world: World) -> None:
@@ -84,14 +84,10 @@ class SpherePhysics:
             [math.inf if a.max_speed is None else a.max_speed for a in self.agents]
         )
         self.limited = any(a.max_speed is not None for a in self.agents)
+        # VMAS's collides() without its proximity test; its "one of the two moves" holds, as
+        # every agent moves (see unsupported)
         pairs = [
-            [
-                a is not b
-                and a.collides(b)
-                and b.collides(a)
-                and (a.movable or a.rotatable or b.movable or b.rotatable)
-                for b in self.entities
-            ]
+            [a is not b and a.collides(b) and b.collides(a) for b in self.entities]
             for a in self.agents
         ]
         # contact partners: the entities some agent collides with, in entity order (Spread:

@@ -176,13 +176,12 @@ class Reproduction:
     machine: dict[str, str] = field(default_factory=dict)
     jobs: int = 1
     report_md: Path | None = None
+    report_html: Path | None = None
 
     @property
     def seeds_label(self) -> str:
         """E.g. "5 seeds (10 for our theory checks)"."""
         return seeds_text(self.seeds, self.theory_seeds or self.seeds)
-
-    report_html: Path | None = None
 
 
 def machine_info() -> dict[str, str]:
