@@ -89,10 +89,13 @@ def test_compiled_update_agrees_with_eager(case):
 
 
 @pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler on the CPU")
-def test_many_compiled_learners_in_one_process():
+def test_many_compiled_learners_in_one_process(monkeypatch):
     """A sweep worker or a serial reproduction trains run after run in one process: each
-    learner's graph is its own, so none hits dynamo's recompile limit (8 per code object)."""
-    for seed in range(9):
+    learner's graph is its own, so none hits dynamo's recompile limit (8 per code object; here
+    lowered to 2, and made an error, so that 3 learners show what 9 would)."""
+    monkeypatch.setattr(torch._dynamo.config, "recompile_limit", 2)
+    monkeypatch.setattr(torch._dynamo.config, "fail_on_recompile_limit_hit", True)
+    for seed in range(3):
         t = Trainer(config("cpt", compile=True, actor_warmup=0, seeds=[seed]))
         t.run_iteration()
         assert t.setup.learner._compiled_once

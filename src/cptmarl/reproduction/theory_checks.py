@@ -33,6 +33,9 @@ same rules as the paper's findings (see :mod:`cptmarl.reproduction.findings`).
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+
 import numpy as np
 
 from cptmarl.reproduction import stats
@@ -203,14 +206,28 @@ def casino_policy_curve(run: RunData, agent: str, gains: np.ndarray) -> np.ndarr
     """θ*[round, gain] of the agent's own parameters under the run's casino rules (zeros for a
     risk-neutral agent: every bet is unfair)."""
     from cptmarl.envs.casino import CasinoConfig
-    from cptmarl.theory.casino import casino_sophisticated_policy
 
     rules = CasinoConfig(**(run.config.get("env_kwargs") or {}))
     params = agent_params(run, agent)
     if params is None:
         return np.zeros((rules.rounds, len(gains)))
-    kw = dict(rounds=rules.rounds, p_win=rules.p_win, odds=rules.odds, stake=rules.stake)
-    return casino_sophisticated_policy(params, gains.tolist(), **kw).theta.numpy()
+    values = tuple((f.name, getattr(params, f.name)) for f in dataclasses.fields(params) if f.init)
+    rule_values = (rules.rounds, rules.p_win, rules.odds, rules.stake)
+    return _exact_theta(values, tuple(gains.tolist()), rule_values).copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _exact_theta(params: tuple, gains: tuple, rules: tuple) -> np.ndarray:
+    """casino_sophisticated_policy's θ* for CPTParams fields ``params`` (name, value pairs),
+    kept per (parameters, grid, rules): Figure 10 and T6 ask for the same one, and each solve
+    takes seconds."""
+    from cptmarl.cpt import CPTParams
+    from cptmarl.theory.casino import casino_sophisticated_policy
+
+    rounds, p_win, odds, stake = rules
+    kw = dict(rounds=rounds, p_win=p_win, odds=odds, stake=stake)
+    policy = casino_sophisticated_policy(CPTParams(**dict(params)), list(gains), **kw)
+    return policy.theta.numpy()
 
 
 def t6_casino(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
