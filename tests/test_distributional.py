@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from cptmarl.agents.distributional import (
+    _pairwise_quantile_huber,
     atom_probs,
     atoms_value,
     mixture_crps,
@@ -49,6 +50,12 @@ def test_quantile_loss_matches_pairwise_definition(kappa, m_target):
     (g_ours,) = torch.autograd.grad((ours * torch.arange(4.0).view(4, 1, 1)).sum(), pred)
     (g_ref,) = torch.autograd.grad((ref * torch.arange(4.0).view(4, 1, 1)).sum(), pred2)
     torch.testing.assert_close(g_ours, g_ref, rtol=1e-9, atol=1e-9)
+    # the form compiled updates use (one fused loop instead of a sort and searchsorted)
+    pred3 = pred.detach().clone().requires_grad_()
+    fused = _pairwise_quantile_huber(pred3, target, taus, kappa)
+    torch.testing.assert_close(fused, ref, rtol=1e-9, atol=1e-9)
+    (g_fused,) = torch.autograd.grad((fused * torch.arange(4.0).view(4, 1, 1)).sum(), pred3)
+    torch.testing.assert_close(g_fused, g_ref, rtol=1e-9, atol=1e-9)
 
 
 def test_quantile_regression_recovers_the_quantiles():

@@ -34,6 +34,7 @@ from cptmarl.agents.maddpg import CPTMADDPG
 from cptmarl.agents.replay import Batch
 from cptmarl.cpt import CPTParams, cpt_estimate, cpt_value_batched
 from cptmarl.cpt.params import NUMERIC_FIELDS
+from cptmarl.cpt.sorting import sort_last
 
 
 def quantile_levels(n_quantiles: int, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -57,60 +58,60 @@ def quantile_huber_loss(
     Returns: ``[...]``: per row, the sum over predicted atoms of the mean over target atoms of
     ``|tau - 1{u < 0}| * huber_kappa(u) / kappa`` with ``u = target - pred``. Differentiable in
     ``pred``.
+
+    Computed in ``O(M log M')`` per row instead of ``O(M M')``. With the targets sorted, the
+    target atoms split, for each prediction ``p``, into four runs: ``t < p - kappa`` (linear
+    Huber, weight ``1 - tau``), ``p - kappa <= t < p`` (quadratic, ``1 - tau``),
+    ``p <= t <= p + kappa`` (quadratic, ``tau``) and ``t > p + kappa`` (linear, ``tau``). Each
+    run's loss is a polynomial in ``p`` whose coefficients are its count and the sums of ``t``
+    and ``t^2``, which prefix sums give after three ``searchsorted``; the runs' bounds are
+    piecewise constant in ``p``, so autograd of these polynomials is the exact gradient
+    ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) / kappa``, and
+    ``torch.compile`` traces it. Sums are taken in float64 so that differences of prefix sums
+    keep float32 accuracy.
     """
-    return _QuantileHuber.apply(pred, target.detach(), taus, float(kappa))
+    kappa = float(kappa)
+    if torch.compiler.is_compiling():
+        return _pairwise_quantile_huber(pred, target.detach(), taus, kappa)
+    t = sort_last(target.detach()).contiguous()
+    m_t = t.shape[-1]
+    t64 = t.double()
+    zero = t64.new_zeros((*t.shape[:-1], 1))
+    c1 = torch.cat([zero, t64.cumsum(-1)], dim=-1)  # [..., M'+1] prefix sums of t
+    c2 = torch.cat([zero, t64.square().cumsum(-1)], dim=-1)  # ... and of t^2
+    pc = pred.contiguous()
+    i_lo = torch.searchsorted(t, pc - kappa)  # count of t < p - kappa
+    i_mid = torch.searchsorted(t, pc)  # count of t < p  (u < 0)
+    i_hi = torch.searchsorted(t, pc + kappa, right=True)  # count of t <= p + kappa
+    c1_lo, c1_mid, c1_hi = c1.gather(-1, i_lo), c1.gather(-1, i_mid), c1.gather(-1, i_hi)
+    c2_lo, c2_mid, c2_hi = c2.gather(-1, i_lo), c2.gather(-1, i_mid), c2.gather(-1, i_hi)
+    n_a, n_b = i_lo.double(), (i_mid - i_lo).double()
+    n_c, n_d = (i_hi - i_mid).double(), (m_t - i_hi).double()
+    s1_b, s2_b = c1_mid - c1_lo, c2_mid - c2_lo
+    s1_c, s2_c = c1_hi - c1_mid, c2_hi - c2_mid
+    s1_d = c1[..., -1:] - c1_hi
+    p = pred.double()
+    above = taus.double()
+    below = 1.0 - above
+    huber_a = kappa * (n_a * (p - 0.5 * kappa) - c1_lo)
+    huber_b = 0.5 * (s2_b - 2.0 * p * s1_b + n_b * p.square())
+    huber_c = 0.5 * (s2_c - 2.0 * p * s1_c + n_c * p.square())
+    huber_d = kappa * (s1_d - n_d * (p + 0.5 * kappa))
+    loss = (below * (huber_a + huber_b) + above * (huber_c + huber_d)).sum(-1)
+    return (loss / (m_t * kappa)).to(pred.dtype)
 
 
-class _QuantileHuber(torch.autograd.Function):
-    """The loss and its gradient in ``O(M log M')`` per row instead of ``O(M M')``.
-
-    With the targets sorted, the target atoms split, for each prediction ``p``, into four runs:
-    ``t < p - kappa`` (linear Huber, weight ``1 - tau``), ``p - kappa <= t < p`` (quadratic,
-    ``1 - tau``), ``p <= t <= p + kappa`` (quadratic, ``tau``) and ``t > p + kappa`` (linear,
-    ``tau``). Each run's loss and slope are affine in its count and in the sums of ``t`` and
-    ``t^2``, which prefix sums give after three ``searchsorted``. Sums are taken in float64 so
-    that differences of prefix sums keep float32 accuracy. The gradient is closed-form:
-    ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) / kappa``.
-    """
-
-    @staticmethod
-    def forward(ctx, pred, target, taus, kappa):  # type: ignore[override]
-        t = target.sort(-1).values.contiguous()
-        m_t = t.shape[-1]
-        t64, p = t.double(), pred.double()
-        zero = torch.zeros((*t.shape[:-1], 1), dtype=torch.float64, device=t.device)
-        c1 = torch.cat([zero, t64.cumsum(-1)], dim=-1)  # [..., M'+1] prefix sums of t
-        c2 = torch.cat([zero, t64.square().cumsum(-1)], dim=-1)  # ... and of t^2
-        pc = pred.contiguous()
-        i_lo = torch.searchsorted(t, pc - kappa)  # count of t < p - kappa
-        i_mid = torch.searchsorted(t, pc)  # count of t < p  (u < 0)
-        i_hi = torch.searchsorted(t, pc + kappa, right=True)  # count of t <= p + kappa
-
-        def run(c, lo, hi):
-            return c.gather(-1, hi) - c.gather(-1, lo)
-
-        n_a, n_b = i_lo.double(), (i_mid - i_lo).double()
-        n_c, n_d = (i_hi - i_mid).double(), (m_t - i_hi).double()
-        s1_a = c1.gather(-1, i_lo)
-        s1_b, s2_b = run(c1, i_lo, i_mid), run(c2, i_lo, i_mid)
-        s1_c, s2_c = run(c1, i_mid, i_hi), run(c2, i_mid, i_hi)
-        s1_d = c1[..., -1:] - c1.gather(-1, i_hi)
-        tau = taus.double()
-        below, above = 1.0 - tau, tau
-        slope = below * (-kappa * n_a + s1_b - n_b * p) + above * (s1_c - n_c * p + kappa * n_d)
-        huber_a = kappa * (n_a * (p - 0.5 * kappa) - s1_a)
-        huber_b = 0.5 * (s2_b - 2.0 * p * s1_b + n_b * p.square())
-        huber_c = 0.5 * (s2_c - 2.0 * p * s1_c + n_c * p.square())
-        huber_d = kappa * (s1_d - n_d * (p + 0.5 * kappa))
-        loss = (below * (huber_a + huber_b) + above * (huber_c + huber_d)).sum(-1)
-        ctx.save_for_backward((slope / m_t).to(pred.dtype))  # mean_j w_kj clamp(u_kj)
-        ctx.kappa = kappa
-        return (loss / (m_t * kappa)).to(pred.dtype)
-
-    @staticmethod
-    def backward(ctx, grad_loss):  # type: ignore[override]
-        (factor,) = ctx.saved_tensors
-        return -grad_loss.unsqueeze(-1) * factor / ctx.kappa, None, None, None
+def _pairwise_quantile_huber(
+    pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float
+) -> torch.Tensor:
+    """:func:`quantile_huber_loss` over all ``M x M'`` pairs, for compiled updates: inductor
+    fuses these few elementwise steps and the reduction into one loop (and their gradient into
+    another), where the sort-based form calls torch's slow CPU sort and ``searchsorted``."""
+    u = target.unsqueeze(-2) - pred.unsqueeze(-1)  # [..., M, M']
+    a = u.abs()
+    huber = torch.where(a <= kappa, 0.5 * u.square(), kappa * (a - 0.5 * kappa))
+    weight = (taus.unsqueeze(-1) - (u < 0).to(u.dtype)).abs()
+    return (weight * huber).mean(-1).sum(-1) / kappa
 
 
 def atom_probs(logits: torch.Tensor) -> torch.Tensor:

@@ -10,11 +10,11 @@ This is the quantile estimator of Prashanth et al. (2016) and what the paper's Â
 
 (``ref = params.ref``, default 0: samples ``>= ref`` are gains).
 
-Cost: one ``torch.sort`` along the sample dim plus elementwise work; the weighting functions
-are evaluated once per row on the ``n+1`` grid probabilities ``k/n`` (once in total, and
-cached, when the weighting parameters are Python floats). Tied samples get different
-per-position weights whose sum is the tie's decision weight, so the result equals the exact
-CPT value of the empirical lottery (:func:`cptmarl.cpt.cpt_value`).
+Cost: one sort along the sample dim (:func:`cptmarl.cpt.sorting.sort_last`) plus elementwise
+work; the weighting functions are evaluated once per row on the ``n+1`` grid probabilities
+``k/n`` (once in total, and cached, when the weighting parameters are Python floats). Tied
+samples get different per-position weights whose sum is the tie's decision weight, so the
+result equals the exact CPT value of the empirical lottery (:func:`cptmarl.cpt.cpt_value`).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from typing import NamedTuple
 import torch
 
 from cptmarl.cpt.params import NUMERIC_FIELDS, CPTParams
+from cptmarl.cpt.sorting import sort_last
 from cptmarl.cpt.utility import UTILITY_EPS, has_ref, utility
 from cptmarl.cpt.weighting import _logs, prelec_from_log, tk_from_logs, weight_gain, weight_loss
 from cptmarl.errors import UserError
@@ -42,6 +43,9 @@ def _const(value: float, dtype: torch.dtype, device: torch.device) -> torch.Tens
     """A cached 0-d tensor holding ``value`` (no grad), for use as a kernel operand."""
     key = (value, dtype, device)
     t = _CONSTS.get(key)
+    if t is None and torch.compiler.is_compiling():
+        # a tensor made while tracing (possibly inside torch.func.grad) must not outlive it
+        return torch.tensor(value, dtype=dtype, device=device)
     if t is None:
         if len(_CONSTS) > 256:
             _CONSTS.clear()
@@ -162,6 +166,10 @@ def _cached_grid_weights(
     if hit is not None:
         _CACHE.move_to_end(key)
         return hit
+    if torch.compiler.is_compiling():  # traced tensors must not enter the cache (see _const)
+        with torch.no_grad():
+            wg, wl = _grid_weights(B, B, params, dtype, device)
+        return wg, wl, None if lam_key is None else wl * lam_key
     with torch.inference_mode(False), torch.no_grad():
         wg, wl = _grid_weights(B, B, params, dtype, device)
         entry = (wg, wl, None if lam_key is None else wl * lam_key)
@@ -193,14 +201,14 @@ def _prepare(
     B = x.shape[-1]
     shift = has_ref(params)
     if mask is None:
-        xs = torch.sort(x, dim=-1).values
+        xs = sort_last(x)
         if shift:  # (after the sort: one ref per row keeps the order)
             xs = xs - params.ref
         wg, wl, wl_lam = _cached_grid_weights(B, params, x.dtype, x.device)
         nonempty = None if min_count <= B else torch.zeros_like(x[..., 0], dtype=torch.bool)
     else:
         key = torch.where(mask, x, torch.full_like(x, float("inf")))
-        xs = torch.sort(key, dim=-1).values
+        xs = sort_last(key)
         n = mask.sum(dim=-1, keepdim=True)
         kept = torch.arange(B, device=x.device) < n
         if shift:

@@ -23,6 +23,7 @@ from typing import NamedTuple
 import torch
 
 from cptmarl.cpt.params import NUMERIC_FIELDS, CPTParams
+from cptmarl.cpt.sorting import argsort_last
 from cptmarl.cpt.utility import UTILITY_EPS, has_ref, inverse_utility, utility
 from cptmarl.cpt.weighting import weight_gain, weight_loss
 from cptmarl.errors import UserError
@@ -216,8 +217,8 @@ def cpt_value_batched(
     x, q = torch.broadcast_tensors(x, q)
     if x.ndim == 0:
         raise UserError("cpt_value_batched needs outcomes with a last (outcome) dim")
-    xs, order = torch.sort(x, dim=-1)
-    qs = q.gather(-1, order)
+    order = argsort_last(x.detach())  # (torch.sort of short rows is slow on the CPU)
+    xs, qs = x.gather(-1, order), q.gather(-1, order)
     z = xs - params.ref if has_ref(params) else xs
     gain = z >= 0
     pi = _sorted_decision_weights(qs, gain, params)
