@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from cptmarl.errors import UserError
-from cptmarl.training.config import load_config
+from cptmarl.training.config import COMPILE_MIN_UPDATES, compiles, load_config
 from cptmarl.training.runner import Trainer
 
 LOSSES = ("loss/critic/", "loss/actor/")
@@ -36,6 +36,16 @@ CASES = {
         mixture_loss="unit_mass",
         preact_limit=2.0,
         agents=["tk92", {"policy": "bne"}],
+        steps_per_iteration=4,
+    ),
+    # casino, quantile critic (the fused pairwise loss, and ranks by a custom-op argsort) with
+    # the episode outcome (gain so far + discounted return to go)
+    "quantile": dict(
+        env="casino",
+        variant="distributional",
+        distribution="quantile",
+        n_quantiles=16,
+        agents="tk92",
         steps_per_iteration=4,
     ),
 }
@@ -101,27 +111,60 @@ def test_many_compiled_learners_in_one_process(monkeypatch):
         assert t.setup.learner._compiled_once
 
 
-def test_compile_with_quantile_critics_is_a_clear_error():
-    with pytest.raises(UserError, match="compile: true does not work with distribution: quantile"):
-        load_config({"env": "auction", "variant": "distributional", "compile": True})
-
-
-def test_compile_must_be_a_bool():
-    with pytest.raises(UserError, match="compile must be true or false, got 'fast'"):
+def test_compile_is_true_false_or_auto():
+    with pytest.raises(UserError, match="compile must be true, false or auto, got 'fast'"):
         load_config({"compile": "fast"})
+    assert load_config({}).compile == "auto"
+
+
+def test_auto_compiles_runs_long_enough_to_repay_the_compile():
+    n = COMPILE_MIN_UPDATES
+    assert compiles(load_config({"iterations": 100, "updates_per_iteration": -(-n // 100)}))
+    assert not compiles(load_config({"iterations": 1, "updates_per_iteration": n - 1}))
+    assert not compiles(load_config({"iterations": 1000, "compile": False}))
+    assert compiles(load_config({"iterations": 1, "compile": True}))
+    # what the CLI's flags set
+    from cptmarl.cli import build_parser
+    from cptmarl.commands.train import config_from_args
+
+    def flag(*extra):
+        args = build_parser().parse_args(["train", "--out", "r", *extra])
+        return config_from_args(args).compile
+
+    assert (flag(), flag("--compile"), flag("--no-compile")) == ("auto", True, False)
+
+
+def test_auto_trains_eagerly_where_compiling_fails(tmp_path, capsys, monkeypatch):
+    """compile: auto on a run long enough to compile, where torch.compile cannot work: one
+    line on stderr, and the run trains (eagerly) to the end."""
+    from cptmarl.cli import main
+
+    monkeypatch.setattr(torch, "compile", _broken_compile)
+    monkeypatch.setattr("cptmarl.training.config.COMPILE_MIN_UPDATES", 2)
+    argv = ["train", "--env", "spread", "--iterations", "2", "--num-envs", "2", "--quiet"]
+    argv += ["--batch-size", "8", "--set", "steps_per_iteration=8", "--updates", "2"]
+    argv += ["--out", str(tmp_path / "r")]
+    assert main(argv) == 0
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1 and "compile: auto: compiling the update failed" in err[0], err
+    assert "no working C++ compiler" in err[0] and "training eagerly" in err[0]
+    assert (tmp_path / "r" / "finished.json").exists()
+
+
+def _broken_compile(fn, **kwargs):
+    """A stand-in for torch.compile where it cannot work (as without a C++ compiler)."""
+
+    def call(*args, **kw):
+        raise RuntimeError("InductorError: no working C++ compiler found\n(long details)")
+
+    return call
 
 
 def test_a_failing_compile_is_a_one_line_error(tmp_path, capsys, monkeypatch):
     """Where torch.compile cannot work (here: a stand-in failure, as without a C++ compiler)."""
     from cptmarl.cli import main
 
-    def broken(fn, **kwargs):
-        def call(*args, **kw):
-            raise RuntimeError("InductorError: no working C++ compiler found\n(long details)")
-
-        return call
-
-    monkeypatch.setattr(torch, "compile", broken)
+    monkeypatch.setattr(torch, "compile", _broken_compile)
     argv = ["train", "--env", "spread", "--iterations", "1", "--num-envs", "2", "--compile"]
     argv += ["--batch-size", "8", "--set", "steps_per_iteration=8", "--quiet"]
     argv += ["--out", str(tmp_path / "r")]

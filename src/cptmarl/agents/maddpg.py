@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import sys
 import types
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -80,6 +81,9 @@ class LearnerSpec:
     preact_limit: float | None = None
     #: run each update as one torch.compile'd graph (see CPTMADDPG.update)
     compile: bool = False
+    #: where the first compile fails: False, stop with a one-line error; True, say so in one
+    #: line on stderr and run every update eagerly (``compile: auto``)
+    compile_fallback: bool = False
 
     @property
     def n_agents(self) -> int:
@@ -180,6 +184,7 @@ class CPTMADDPG:
         self.action_record = ActionRecord()
         self._fitted_average: StackedMLP | None = None
         self._compiled_once = False  # spec.compile: the first update has compiled
+        self._compile_failed = False  # spec.compile_fallback: it failed, updates are eager
         self.adaptive: AdaptiveParams | None = None
         if spec.variant == "dynamic":
             self.adaptive = AdaptiveParams(profiles.params, profiles.is_cpt).to(self.device)
@@ -287,7 +292,7 @@ class CPTMADDPG:
         ``torch.func``, Adam as tensor arithmetic on the optimisers' state); the first call
         compiles it (seconds), and results agree with the eager path up to float rounding.
         """
-        if not self.spec.compile:
+        if not self.spec.compile or self._compile_failed:
             return self._update(batch, train_actor, None)
         for opt in (self.actor_opt, self.critic_opt):
             init_adam_state(opt)
@@ -298,10 +303,19 @@ class CPTMADDPG:
             out = self._compiled_update(batch, train_actor, adam)
         except Exception as exc:  # noqa: BLE001 - inductor raises many types (no C++ compiler...)
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-            raise TrainingError(
-                f"compile: true failed while compiling the update ({type(exc).__name__}: "
-                f"{first}); train with compile: false (--set compile=false)"
-            ) from exc
+            cause = f"({type(exc).__name__}: {first})"
+            if not self.spec.compile_fallback:
+                raise TrainingError(
+                    f"compile: true failed while compiling the update {cause}; train with "
+                    "compile: false (--no-compile)"
+                ) from exc
+            # a failed compile has changed nothing: the eager update takes over from here
+            print(
+                f"compile: auto: compiling the update failed {cause}; training eagerly",
+                file=sys.stderr,
+            )
+            self._compile_failed = True
+            return self._update(batch, train_actor, None)
         self._compiled_once = True
         return out
 

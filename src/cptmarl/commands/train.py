@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from cptmarl.commands.arguments import directory_path, whole_number
+from cptmarl.training.config import COMPILE_MIN_UPDATES
 
 # the learner's variants, without importing torch for `cptmarl --help`
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
@@ -72,9 +73,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard events")
     p.add_argument(
         "--compile",
-        action="store_true",
-        help="compile each update with torch.compile (a faster update after a one-off "
-        "compile of up to a minute; pays off on long runs)",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="--compile: run each update as one torch.compile'd graph (faster updates after a "
+        "one-off compile of 10-60 s); --no-compile: eager updates. Default (compile: auto): "
+        f"compile runs of at least {COMPILE_MIN_UPDATES} updates (docs/learner.md)",
     )
     p.add_argument("--out", required=True, type=directory_path, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
@@ -95,9 +98,10 @@ def config_from_args(args: argparse.Namespace):
         value = getattr(args, flag)
         if value is not None:
             overrides[key] = value
-    for flag in ("tensorboard", "compile"):
-        if getattr(args, flag):
-            overrides[flag] = True
+    if args.tensorboard:
+        overrides["tensorboard"] = True
+    if args.compile is not None:
+        overrides["compile"] = args.compile
     if args.resume and args.config is None and (args.out / "config.yaml").is_file():
         # Resuming without restating the config: the run's own resolved config.
         return load_config(args.out / "config.yaml", overrides)

@@ -108,9 +108,10 @@ class TrainConfig:
     checkpoint_every: int = 10
     tensorboard: bool = False
     #: run each update as one torch.compile'd graph: compiling costs seconds to a minute at the
-    #: first update, and each update is then faster (benchmarks/results/learner.md); results
-    #: agree with the eager updates up to float rounding. Not with distribution "quantile".
-    compile: bool = False
+    #: first update, and each update is then faster (benchmarks/results/compile.md); results
+    #: agree with the eager updates up to float rounding. "auto": compile when the run has at
+    #: least COMPILE_MIN_UPDATES updates, and train eagerly where compiling fails.
+    compile: bool | str = "auto"
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -328,15 +329,12 @@ def validate(c: TrainConfig) -> None:
         f"average_actor_of: {c.average_actor_of} needs average_actor_from (the fraction of the "
         "run after which the actors are averaged, e.g. 0.5)",
     )
-    for name in ("tensorboard", "compile"):
-        _check(
-            isinstance(getattr(c, name), bool),
-            f"{name} must be true or false, got {getattr(c, name)!r}",
-        )
     _check(
-        not (c.compile and c.variant == "distributional" and c.distribution == "quantile"),
-        "compile: true does not work with distribution: quantile (torch.compile cannot trace "
-        "its custom gradient); use distribution: mixture, or compile: false",
+        isinstance(c.tensorboard, bool), f"tensorboard must be true or false, got {c.tensorboard!r}"
+    )
+    _check(
+        isinstance(c.compile, bool) or c.compile == "auto",
+        f"compile must be true, false or auto, got {c.compile!r}",
     )
     for name in ("lr_actor", "lr_critic", "tau", "exp_clip"):
         value = getattr(c, name)
@@ -413,6 +411,22 @@ def _env_agent_count(mapping: Mapping[str, Any]) -> int:
 
     check_env_spec(env, ENVS)
     return config_keys.env_agent_count(env, mapping.get("env_kwargs"))
+
+
+#: ``compile: auto`` compiles runs of at least this many updates (iterations x
+#: updates_per_iteration): above the largest break-even of a cold compile (an empty inductor
+#: cache) measured for the paper profile's kinds of update, about 7300 for one seed of Spread
+#: (benchmarks/results/compile.md); with a warm cache (the same shapes compiled before) the
+#: break-evens are 200-2300 updates.
+COMPILE_MIN_UPDATES = 8000
+
+
+def compiles(config: TrainConfig) -> bool:
+    """Whether a run compiles its updates: ``compile`` itself, or for ``auto`` whether the run
+    has at least :data:`COMPILE_MIN_UPDATES` updates."""
+    if config.compile == "auto":
+        return config.iterations * config.updates_per_iteration >= COMPILE_MIN_UPDATES
+    return bool(config.compile)
 
 
 def load_config(

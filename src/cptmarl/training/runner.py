@@ -29,7 +29,7 @@ from cptmarl.agents.replay import ReplayBuffer
 from cptmarl.agents.risk import build_profiles
 from cptmarl.errors import TrainingError, UserError
 from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
-from cptmarl.training.config import TrainConfig, dump_config
+from cptmarl.training.config import TrainConfig, compiles, dump_config
 from cptmarl.training.fixed_policies import resolve_fixed_policies
 from cptmarl.training.io import (
     atomic_write_csv,
@@ -117,7 +117,8 @@ def build(config: TrainConfig) -> Setup:
         mixture_loss=config.mixture_loss,
         cpt_outcome=config.cpt_outcome,
         preact_limit=config.preact_limit,
-        compile=config.compile,
+        compile=compiles(config),
+        compile_fallback=config.compile == "auto",
     )
     init_gens = [_generator(derive_seed(s, _INIT), "cpu") for s in config.seeds]
     learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG
