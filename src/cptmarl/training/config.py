@@ -415,9 +415,9 @@ def _env_agent_count(mapping: Mapping[str, Any]) -> int:
 
 #: ``compile: auto`` compiles runs of at least this many updates (iterations x
 #: updates_per_iteration): above the largest break-even of a cold compile (an empty inductor
-#: cache) measured for the paper profile's kinds of update, about 7300 for one seed of Spread
-#: (benchmarks/results/compile.md); with a warm cache (the same shapes compiled before) the
-#: break-evens are 200-2300 updates.
+#: cache) measured for the paper profile's kinds of update, 6900 for Spread's (7300 in an
+#: earlier run; benchmarks/results/compile.md); with a warm cache (the same shapes compiled
+#: before) the break-evens are 190-1800 updates.
 COMPILE_MIN_UPDATES = 8000
 
 
