@@ -78,13 +78,47 @@ def stacked_update_s(S: int, B: int, variant: str, repeats: int, **spec_kw) -> f
 
 
 #: The arms of the matmul-limit table: (label, variant, extra LearnerSpec fields, whether a
-#: compile: true row follows; quantile critics cannot be compiled).
+#: compile: true row follows).
 LIMIT_ARMS = (
     ("maddpg", "maddpg", {}, True),
     ("cpt", "cpt", {}, True),
-    ("distributional, 64 quantiles", "distributional", {}, False),
+    ("distributional, 64 quantiles", "distributional", {}, True),
     ("distributional, mixture of 8", "distributional", {"distribution": "mixture"}, True),
 )
+
+#: The distributional arms of the ratio table against a cpt update: (label, LearnerSpec fields)
+DISTRIBUTIONAL_ARMS = (
+    ("quantile (64 atoms)", {}),
+    ("mixture of 8", {"distribution": "mixture"}),
+)
+
+
+def ratio_rows(batches: tuple[int, ...], threads: tuple[int, ...], repeats: int) -> list[str]:
+    """Distributional updates against a cpt update (TK92, 1 seed), eager and compiled, best of
+    interleaved rounds so that the machine's drift hits every arm alike."""
+    rows = []
+    for n_threads in threads:
+        torch.set_num_threads(n_threads)
+        for B in batches:
+            batch = random_batch(1, B, torch.Generator().manual_seed(0))
+            for compile in (False, True):
+                arms = {"cpt": make_learner(1, "cpt", compile=compile)}
+                for label, kw in DISTRIBUTIONAL_ARMS:
+                    arms[label] = make_learner(1, "distributional", compile=compile, **kw)
+                best = {k: float("inf") for k in arms}
+                for _ in range(3):
+                    for k, lrn in arms.items():
+                        t = best_of(lambda lrn=lrn, b=batch: lrn.update(b), repeats, rounds=2)
+                        best[k] = min(best[k], t)
+                for label, _ in DISTRIBUTIONAL_ARMS:
+                    ratio = best[label] / best["cpt"]
+                    rows.append(
+                        f"| {label} | {B} | {n_threads} | {'compiled' if compile else 'eager'} "
+                        f"| {best['cpt'] * 1e3:.2f} | {best[label] * 1e3:.2f} | {ratio:.2f}x | "
+                        f"{'met' if ratio <= 1.5 else 'missed'} |"
+                    )
+                    print(rows[-1], flush=True)
+    return rows
 
 
 def _with_adam(learner: CPTMADDPG, **adam_kw) -> CPTMADDPG:
@@ -243,36 +277,40 @@ def main() -> None:
         "(our Simple Spread sizes: 14 obs, 2 actions; MLP 128-128; random batches).",
         "",
         "| batch | loop, 1 seed (ms) | stacked, 1 seed (ms) | speed-up | stacked 5 seeds, "
-        "per seed-update (ms) | ratio to 1 seed | stacked 1 seed, CPT variant (ms) | "
-        "distributional, 64 atoms (ms) | distributional / CPT | distributional, mixture of 8 "
-        "(ms) | mixture / CPT |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "per seed-update (ms) | ratio to 1 seed |",
+        "|---|---|---|---|---|---|",
     ]
     verdicts = []
     for B in (128, 1024):
         loop = loop_update_s(B, args.repeats)
         one = stacked_update_s(1, B, "maddpg", args.repeats)
         five = stacked_update_s(5, B, "maddpg", args.repeats) / 5
-        cpt = stacked_update_s(1, B, "cpt", args.repeats)
-        dist = stacked_update_s(1, B, "distributional", args.repeats)
-        mix = stacked_update_s(1, B, "distributional", args.repeats, distribution="mixture")
         lines.append(
             f"| {B} | {loop * 1e3:.2f} | {one * 1e3:.2f} | {loop / one:.2f}x | "
-            f"{five * 1e3:.2f} | {five / one:.2f} | {cpt * 1e3:.2f} | {dist * 1e3:.2f} | "
-            f"{dist / cpt:.2f}x | {mix * 1e3:.2f} | {mix / cpt:.2f}x |"
+            f"{five * 1e3:.2f} | {five / one:.2f} |"
         )
         print(lines[-1], flush=True)
         verdicts.append(
             f"batch {B}: stacked vs loop {loop / one:.2f}x (target >= 1.2x: "
             f"{'met' if loop / one >= 1.2 else 'missed'}); 5 stacked seeds cost "
             f"{five / one:.2f} of one seed per seed-update (target <= 0.8: "
-            f"{'met' if five / one <= 0.8 else 'missed'}); one distributional update (TK92, "
-            f"64 atoms, critic on own observation and action) costs {dist / cpt:.2f}x a cpt "
-            f"update (target <= 1.5x: {'met' if dist / cpt <= 1.5 else 'missed'}), one with a "
-            f"mixture critic of 8 atoms {mix / cpt:.2f}x "
-            f"({'met' if mix / cpt <= 1.5 else 'missed'})"
+            f"{'met' if five / one <= 0.8 else 'missed'})"
         )
     lines += ["", "Targets:", "", *[f"- {v}" for v in verdicts]]
+    lines += [
+        "",
+        "## Distributional updates against a cpt update",
+        "",
+        "One seed, TK92 agents, the critic on its own observation and action; each side "
+        "eager or each compiled (`compile: true`, what `compile: auto` gives runs of "
+        "enough updates). Best of 3 interleaved rounds. Target: <= 1.5x.",
+        "",
+        "| distributional | batch | torch threads | updates | cpt (ms) | distributional (ms) "
+        "| distributional / cpt | target |",
+        "|---|---|---|---|---|---|---|---|",
+        *ratio_rows((128, 1024), tuple(sorted({1, args.threads})), args.repeats),
+    ]
+    torch.set_num_threads(args.threads)
     lines += [
         "",
         "## Against the matmul limit (batch 128, 1 seed)",
@@ -285,18 +323,9 @@ def main() -> None:
         "matmuls / aten ops per update | GFLOP per update | matmul GFLOP/s | target |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    summaries: list[str] = []
     for threads in sorted({1, args.threads}):
         torch.set_num_threads(threads)
-        times: dict[str, float] = {}
-        lines += matmul_limit_rows(128, args.repeats, times)
-        ratio = times["distributional, mixture of 8, compile: true"] / times["cpt, compile: true"]
-        summaries.append(
-            f"- {threads} torch thread(s), both compiled: a distributional update (mixture of 8) "
-            f"costs {ratio:.2f}x a cpt update (target <= 1.5x: "
-            f"{'met' if ratio <= 1.5 else 'missed'})"
-        )
-    lines += ["", *summaries]
+        lines += matmul_limit_rows(128, args.repeats, {})
     lines += [
         "",
         "## Levers (cpt update, batch 128, 1 seed, 1 and 2 torch threads)",
