@@ -11,7 +11,7 @@ LATEST     ?= .venv-latest
 LATEST_BIN := $(LATEST)/bin
 TORCH      := torch==2.13.0
 
-.PHONY: demo test docs test-latest lock lint format bench bench-peers clean
+.PHONY: demo test docs test-latest lock lint format bench bench-peers bench-gpu clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -64,9 +64,14 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/envs.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/rollout.py
 	$(BIN)/python benchmarks/learner.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compile.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --measured docs/reproduction docs/spread-settings
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
+
+# The CUDA tests and GPU timings into benchmarks/results/gpu.md ("not measured" without a GPU).
+bench-gpu: $(STAMP)
+	bash benchmarks/gpu.sh
 
 # cptmarl against the TorchRL MADDPG tutorial and BenchMARL on the same work (the team's timing
 # script in ../shared/peers, which installs the peers into a temporary folder on first use).

@@ -72,9 +72,20 @@ HAS_CXX = any(shutil.which(c) for c in (os.environ.get("CXX", "g++"), "g++", "c+
 @pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler on the CPU")
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_compiled_update_agrees_with_eager(case):
+    _compare_compiled_with_eager(case, "cpu")
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_compiled_update_agrees_with_eager_on_cuda(case):
+    _compare_compiled_with_eager(case, "cuda")
+
+
+def _compare_compiled_with_eager(case: str, device: str) -> None:
     runs = {}
     for compiled in (False, True):
-        t = Trainer(config(case, compile=compiled))
+        t = Trainer(config(case, compile=compiled, device=device))
         for _ in range(3):
             t.run_iteration()
         runs[compiled] = t
