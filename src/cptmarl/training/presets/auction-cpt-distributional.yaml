@@ -12,8 +12,8 @@ env: auction
 env_kwargs: {n_bidders: 6, v_max: 100, mode: competitive}
 variant: distributional
 critic_input: own
-# the mixture critic of the theory presets (T1-T5): 2.5x cheaper per update than 64 quantiles
-# and compilable (the quantile loss has a custom gradient torch.compile cannot trace)
+# the mixture critic of the theory presets (T1-T5): cheaper per update than 64 quantiles
+# (chosen when quantile critics could not yet be compiled)
 distribution: mixture
 n_atoms: 8
 agents:

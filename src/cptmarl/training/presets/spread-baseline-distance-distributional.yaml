@@ -14,7 +14,7 @@ critic_input: own
 distribution: mixture
 n_atoms: 8
 cpt_outcome: episode
-# one compiled graph per update (mixture critics compile; quantile ones cannot)
+# one compiled graph per update
 compile: true
 agents: neutral
 iterations: 100

@@ -14,7 +14,7 @@ critic_input: own
 distribution: mixture
 n_atoms: 8
 cpt_outcome: episode
-# one compiled graph per update (mixture critics compile; quantile ones cannot)
+# one compiled graph per update
 compile: true
 agents: {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk, w_plus_const: 0.2,
   w_minus_const: 0.8}

@@ -14,7 +14,7 @@ critic_input: own
 distribution: mixture
 n_atoms: 8
 cpt_outcome: episode
-# one compiled graph per update (mixture critics compile; quantile ones cannot)
+# one compiled graph per update
 compile: true
 agents: {alpha: 0.9, beta: 0.6, lam: 1.5, gamma: 0.69, delta: 0.61, weighting: tk, w_plus_const: 0.8,
   w_minus_const: 0.2}
