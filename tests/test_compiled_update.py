@@ -47,6 +47,7 @@ CASES = {
         n_quantiles=16,
         agents="tk92",
         steps_per_iteration=4,
+        actor_warmup=0,  # one graph to compile (the cpt case covers the warm-up's)
     ),
 }
 

@@ -16,6 +16,7 @@ With tag and spread all seeds' copies are one batched env (:mod:`cptmarl.trainin
 from __future__ import annotations
 
 import math
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -537,6 +538,13 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
         describe(trainer.setup.risks, trainer.setup.agent_names, env0.obs_dims, env0.action_dims),
     )
     writer = _tensorboard(out_dir) if config.tensorboard else None
+    if progress and config.compile == "auto" and compiles(config):
+        updates = config.iterations * config.updates_per_iteration
+        print(
+            f"compile: auto: {updates} updates, so the update is compiled (the first update "
+            "takes 10-60 s; --no-compile to train eagerly)",
+            file=sys.stderr,
+        )
     bar = _progress(config, trainer.iteration, progress)
     last_saved = trainer.iteration
     try:
