@@ -79,7 +79,8 @@ def test_trained_spread_team_beats_a_random_policy(tmp_path):
 
     Measured over seeds 0-4 with this config: noise-free trained return per agent -35.2 to
     -38.9 against -52.9 for uniform random actions on the same kind of episodes (a gap of
-    14.1 or more). Margin: better than random by at least 8 for every seed.
+    14.1 or more). Margin: better than random by at least 8 for every seed. Seeds 0 and 1 of
+    those five train here (three cost the suite another 20-30 s).
     """
     env_kwargs = {"max_steps": 25, "reward": "distance"}
     config = load_config(
@@ -87,7 +88,7 @@ def test_trained_spread_team_beats_a_random_policy(tmp_path):
             env="spread",
             env_kwargs=env_kwargs,
             variant="maddpg",
-            seeds=[0, 1, 2],
+            seeds=[0, 1],
             iterations=60,
             num_envs=16,
             steps_per_iteration=25,
