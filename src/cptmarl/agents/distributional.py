@@ -66,9 +66,10 @@ def quantile_huber_loss(
     run's loss is a polynomial in ``p`` whose coefficients are its count and the sums of ``t``
     and ``t^2``, which prefix sums give after three ``searchsorted``; the runs' bounds are
     piecewise constant in ``p``, so autograd of these polynomials is the exact gradient
-    ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) / kappa``, and
-    ``torch.compile`` traces it. Sums are taken in float64 so that differences of prefix sums
-    keep float32 accuracy.
+    ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) / kappa``. Sums are taken
+    in float64 so that differences of prefix sums keep float32 accuracy. Compiled updates
+    (``torch.compiler.is_compiling()``) use the ``O(M M')`` form instead, which inductor fuses
+    (:func:`_pairwise_quantile_huber`); both agree to float rounding.
     """
     kappa = float(kappa)
     if torch.compiler.is_compiling():
