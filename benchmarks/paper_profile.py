@@ -15,15 +15,25 @@ evaluation).
 
 Writes benchmarks/results/paper_profile.md. Target of issue 9: the paper profile in <= 30 minutes
 on 2 cores.
+
+    python benchmarks/paper_profile.py --slice 12 --presets tag-baseline spread-moderate
+
+trains only the first ITERATIONS of each named run instead (its profile settings, one thread,
+``compile`` as the run resolves it) and compares its iterations after the first two (compile,
+buffer filling) with their floor; writes benchmarks/results/paper_profile_slices.md. A quick
+look at where a preset stands, not the profile's measurement.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import os
 import platform
+import statistics
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -39,7 +49,7 @@ from cptmarl.reproduction.reproduce import (  # noqa: E402
     profile_seeds,
     run_mapping,
 )
-from cptmarl.training.config import load_config  # noqa: E402
+from cptmarl.training.config import compiles, load_config  # noqa: E402
 from cptmarl.training.runner import Trainer  # noqa: E402
 
 TARGET_MIN = 30.0
@@ -47,8 +57,7 @@ TARGET_MIN = 30.0
 
 def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
     """(matmul seconds per update, GFLOP per update, updates in the run, seeds, iterations)."""
-    paper_seeds, theory_seeds = profile_seeds("paper")
-    seeds = theory_seeds if is_theory(preset) else paper_seeds
+    seeds = seeds_for(preset)
     mapping = run_mapping(preset, "paper", seeds)
     iterations, per_iteration = mapping["iterations"], mapping.get("updates_per_iteration", 100)
     # eager, one thread: inductor runs the same GEMMs as external kernels a dispatch mode misses
@@ -61,6 +70,47 @@ def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, i
     seconds = replay_seconds(calls, repeats=repeats, rounds=3)
     gflop = sum(c.flops for c in calls) / 1e9
     return seconds, gflop, iterations * per_iteration, seeds, iterations
+
+
+def slice_rows(presets: list[str], iterations: int, repeats: int) -> list[str]:
+    """Per preset: floor and measured seconds per iteration over a slice of the run."""
+    rows = []
+    for preset in presets:
+        per_update, _, _, seeds, _ = update_floor_s(preset, repeats)
+        mapping = run_mapping(preset, "paper", seeds_for(preset))
+        per_iteration = mapping.get("updates_per_iteration", 100)
+        mapping.update(iterations=iterations, threads=1)
+        config = load_config(mapping)
+        # compile as the whole run would (auto counts the run's updates, not the slice's)
+        full = load_config(run_mapping(preset, "paper", seeds_for(preset)))
+        config = dataclasses.replace(config, compile=compiles(full))
+        trainer = Trainer(config)
+        walls = []
+        for _ in range(iterations):
+            t0 = time.perf_counter()
+            trainer.run_iteration()
+            walls.append(time.perf_counter() - t0)
+        steady = statistics.median(walls[2:])
+        floor = per_update * per_iteration
+        rollout = statistics.median(
+            trainer.config.num_envs
+            * trainer.config.steps_per_iteration
+            * len(config.seeds)
+            / r["env_steps_per_s"]
+            for r in trainer.rows[2 * len(config.seeds) :: len(config.seeds)]
+        )
+        rows.append(
+            f"| {preset} | {seeds} | {'yes' if config.compile else 'no'} | "
+            f"{floor * 1e3:.0f} | {steady * 1e3:.0f} | {rollout * 1e3:.0f} | "
+            f"{steady / floor:.2f}x | {walls[0]:.1f} |"
+        )
+        print(rows[-1], flush=True)
+    return rows
+
+
+def seeds_for(preset: str) -> list[int]:
+    paper_seeds, theory_seeds = profile_seeds("paper")
+    return theory_seeds if is_theory(preset) else paper_seeds
 
 
 def measured_train_s(run_dir: Path) -> float | None:
@@ -87,9 +137,32 @@ def main() -> None:
         type=Path,
         default=Path(__file__).resolve().parent / "results" / "paper_profile.md",
     )
+    parser.add_argument("--slice", type=int, default=None, metavar="ITERATIONS")
+    parser.add_argument("--presets", nargs="+", default=None, help="with --slice")
     args = parser.parse_args()
     torch.set_num_threads(1)
     cores = os.cpu_count() or 1
+    if args.slice is not None:
+        out = args.out.with_name("paper_profile_slices.md")
+        lines = [
+            "# Paper profile: slices of runs against their floor",
+            "",
+            f"Command: `python benchmarks/paper_profile.py {' '.join(sys.argv[1:])}`",
+            f"Machine: {cpu_model()}, {cores} cores, one torch thread, torch "
+            f"{torch.__version__}, Python {platform.python_version()}",
+            "",
+            f"The first {args.slice} iterations of each run (paper profile settings); medians "
+            "over the iterations after the first two. Floor: the update's matmuls alone times "
+            "the updates per iteration.",
+            "",
+            "| preset | seeds | compiled | floor per iteration (ms) | iteration (ms) | "
+            "rollout (ms) | iteration / floor | first iteration (s) |",
+            "|---|---|---|---|---|---|---|---|",
+            *slice_rows(args.presets or [], args.slice, args.repeats),
+        ]
+        out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        print(f"wrote {out}")
+        return
 
     rows, floor_total, measured_total, floor_of_measured = [], 0.0, 0.0, 0.0
     for preset in presets_for(list(EXPERIMENTS)):
