@@ -77,13 +77,10 @@ def slice_rows(presets: list[str], iterations: int, repeats: int) -> list[str]:
     rows = []
     for preset in presets:
         per_update, _, _, seeds, _ = update_floor_s(preset, repeats)
-        mapping = run_mapping(preset, "paper", seeds_for(preset))
-        per_iteration = mapping.get("updates_per_iteration", 100)
-        mapping.update(iterations=iterations, threads=1)
-        config = load_config(mapping)
-        # compile as the whole run would (auto counts the run's updates, not the slice's)
         full = load_config(run_mapping(preset, "paper", seeds_for(preset)))
-        config = dataclasses.replace(config, compile=compiles(full))
+        per_iteration = full.updates_per_iteration
+        # compile as the whole run would (auto counts the run's updates, not the slice's)
+        config = dataclasses.replace(full, iterations=iterations, threads=1, compile=compiles(full))
         trainer = Trainer(config)
         walls = []
         for _ in range(iterations):

@@ -9,7 +9,7 @@ from cptmarl.cpt.sorting import argsort_last, sort_last
 
 
 @pytest.mark.parametrize("shape", [(7,), (3, 5, 64), (2, 1), (4, 0)])
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64, torch.bfloat16])
 @pytest.mark.parametrize("ties", [False, True])
 def test_sort_last_equals_torch_sort_with_its_gradient(shape, dtype, ties):
     g = torch.Generator().manual_seed(0)

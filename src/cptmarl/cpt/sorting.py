@@ -23,6 +23,8 @@ def argsort_last(x: torch.Tensor) -> torch.Tensor:
 
 @argsort_last.register_kernel("cpu")
 def _argsort_last_cpu(x: torch.Tensor) -> torch.Tensor:
+    if x.dtype == torch.bfloat16:  # numpy has no bfloat16
+        return torch.argsort(x, dim=-1).contiguous()
     return torch.from_numpy(np.argsort(x.contiguous().numpy(), axis=-1))
 
 
