@@ -15,20 +15,11 @@ from typing import Any
 import numpy as np
 import torch
 
-try:
-    from gymnasium import spaces
-    from pettingzoo import ParallelEnv
-except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "cptmarl.envs.auction_pettingzoo needs pettingzoo and gymnasium: "
-        "pip install 'cptmarl[pettingzoo]'"
-    ) from exc
-
+from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, spaces
 from cptmarl.envs.auction import AuctionConfig, action_to_bid, resolve_auction
-from cptmarl.errors import UserError
 
 
-class FirstPriceAuctionParallelEnv(ParallelEnv):
+class FirstPriceAuctionParallelEnv(ScalarActionParallelEnv):
     """PettingZoo parallel first-price auction; ``render_mode`` is None, "human" or "ansi"."""
 
     metadata = {"name": "cptmarl_first_price_auction_v0", "render_modes": ["human", "ansi"]}
@@ -41,27 +32,12 @@ class FirstPriceAuctionParallelEnv(ParallelEnv):
         render_mode: str | None = None,
     ) -> None:
         self.config = AuctionConfig(n_bidders=n_bidders, v_max=v_max, mode=mode)
-        if render_mode not in (None, "human", "ansi"):
-            raise UserError(f"render_mode must be None, 'human' or 'ansi', got {render_mode!r}")
-        self.render_mode = render_mode
-        self.possible_agents = [f"bidder_{i}" for i in range(n_bidders)]
-        self.agents: list[str] = []
-        self._rng = np.random.default_rng()
+        self._setup([f"bidder_{i}" for i in range(n_bidders)], render_mode)
         self._values = np.zeros(n_bidders)
         self._last: dict[str, Any] | None = None
-        # one space object per agent, returned every time (PettingZoo's API test checks it)
         self.observation_spaces = {
             a: spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32) for a in self.possible_agents
         }
-        self.action_spaces = {
-            a: spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32) for a in self.possible_agents
-        }
-
-    def observation_space(self, agent: str) -> spaces.Box:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> spaces.Box:
-        return self.action_spaces[agent]
 
     def _obs(self) -> dict[str, np.ndarray]:
         scaled = (self._values / self.config.v_max).astype(np.float32)
@@ -77,16 +53,9 @@ class FirstPriceAuctionParallelEnv(ParallelEnv):
         self._last = None
         return self._obs(), {a: {} for a in self.agents}
 
-    def step(self, actions: dict[str, Any]):
-        if not self.agents:
-            return {}, {}, {}, {}, {}
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"no action for {', '.join(missing)}")
+    def _step(self, actions: list[float]):
         n = len(self.possible_agents)
-        acts = np.array(
-            [float(np.asarray(actions[a], dtype=np.float64).reshape(-1)[0]) for a in self.agents]
-        )
+        acts = np.array(actions)
         values = torch.as_tensor(self._values, dtype=torch.float64).view(1, n)
         bids = action_to_bid(
             torch.as_tensor(acts, dtype=torch.float64).view(1, n), self.config.v_max
@@ -105,14 +74,10 @@ class FirstPriceAuctionParallelEnv(ParallelEnv):
         }
         self._last = {"values": self._values.tolist(), "bids": bid_list, "winner": winner}
         self.agents = []
-        if self.render_mode == "human":
-            self.render()
         return obs, rewards, terms, truncs, infos
 
-    def render(self) -> str | None:
-        """A one-line text summary of the current/last auction (printed in "human" mode)."""
-        if self.render_mode is None:
-            return None
+    def _render_line(self) -> str:
+        """The current/last auction."""
         if self._last is None:
             vals = ", ".join(f"{v:.1f}" for v in self._values)
             line = f"auction: values [{vals}], waiting for bids"
@@ -124,12 +89,7 @@ class FirstPriceAuctionParallelEnv(ParallelEnv):
                 f"auction: values [{vals}] bids [{bids}] -> {self.possible_agents[w]} "
                 f"wins, pays {self._last['bids'][w]:.2f}"
             )
-        if self.render_mode == "human":
-            print(line)
         return line
-
-    def close(self) -> None:
-        pass
 
 
 def parallel_env(**kwargs: Any) -> FirstPriceAuctionParallelEnv:

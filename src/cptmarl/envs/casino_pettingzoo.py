@@ -17,20 +17,12 @@ from typing import Any
 
 import numpy as np
 
-try:
-    from gymnasium import spaces
-    from pettingzoo import ParallelEnv
-except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "cptmarl.envs.casino_pettingzoo needs pettingzoo and gymnasium: "
-        "pip install 'cptmarl[pettingzoo]'"
-    ) from exc
-
+from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, exposure, spaces
 from cptmarl.envs.casino import CasinoConfig, max_abs_gain
 from cptmarl.errors import UserError
 
 
-class CasinoParallelEnv(ParallelEnv):
+class CasinoParallelEnv(ScalarActionParallelEnv):
     """PettingZoo parallel casino; options as :class:`~cptmarl.envs.casino.CasinoConfig`,
     ``render_mode`` None, "human" or "ansi"."""
 
@@ -45,13 +37,8 @@ class CasinoParallelEnv(ParallelEnv):
                 f"allowed: {', '.join(allowed)}"
             )
         self.config = CasinoConfig(**options)
-        if render_mode not in (None, "human", "ansi"):
-            raise UserError(f"render_mode must be None, 'human' or 'ansi', got {render_mode!r}")
-        self.render_mode = render_mode
         n = self.config.n_agents
-        self.possible_agents = [f"player_{i}" for i in range(n)]
-        self.agents: list[str] = []
-        self._rng = np.random.default_rng()
+        self._setup([f"player_{i}" for i in range(n)], render_mode)
         self._round = 0
         self._start = np.zeros(n)
         self._gain = np.zeros(n)
@@ -60,19 +47,9 @@ class CasinoParallelEnv(ParallelEnv):
         bound = np.float32(max_abs_gain(self.config) / self.config.gain_scale * (1 + 1e-6))
         low = np.array([0.0, -bound], dtype=np.float32)
         high = np.array([1.0, bound], dtype=np.float32)
-        # one space object per agent, returned every time (PettingZoo's API test checks it)
         self.observation_spaces = {
             a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents
         }
-        self.action_spaces = {
-            a: spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32) for a in self.possible_agents
-        }
-
-    def observation_space(self, agent: str) -> spaces.Box:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> spaces.Box:
-        return self.action_spaces[agent]
 
     def _obs(self) -> dict[str, np.ndarray]:
         t = self._round / self.config.rounds
@@ -95,18 +72,12 @@ class CasinoParallelEnv(ParallelEnv):
         infos = {a: {"endowment": float(self._start[i])} for i, a in enumerate(self.agents)}
         return self._obs(), infos
 
-    def step(self, actions: dict[str, Any]):
-        if not self.agents:
-            return {}, {}, {}, {}, {}
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"no action for {', '.join(missing)}")
+    def _step(self, actions: list[float]):
         c = self.config
         draws = self._rng.random(c.n_agents)
         rewards, infos, last = {}, {}, []
         for i, a in enumerate(self.agents):
-            act = float(np.asarray(actions[a], dtype=np.float64).reshape(-1)[0])
-            theta = min(max((act + 1.0) / 2.0, 0.0), 1.0)
+            theta = exposure(actions[i])
             won = bool(draws[i] < c.p_win)
             reward = theta * c.stake * (c.odds if won else -1.0)
             self._gain[i] += reward
@@ -121,14 +92,10 @@ class CasinoParallelEnv(ParallelEnv):
         truncs = {a: False for a in self.agents}
         if done:
             self.agents = []
-        if self.render_mode == "human":
-            self.render()
         return obs, rewards, terms, truncs, infos
 
-    def render(self) -> str | None:
-        """A one-line text summary of the last round (printed in "human" mode)."""
-        if self.render_mode is None:
-            return None
+    def _render_line(self) -> str:
+        """The last round."""
         parts = [f"round {self._round}/{self.config.rounds}"]
         for i, a in enumerate(self.possible_agents):
             bet = ""
@@ -136,13 +103,7 @@ class CasinoParallelEnv(ParallelEnv):
                 theta, won = self._last[i]
                 bet = f" theta={theta:.2f} {'won' if won else 'lost'}"
             parts.append(f"{a}{bet} G={self._gain[i]:.2f}")
-        line = "casino: " + "; ".join(parts)
-        if self.render_mode == "human":
-            print(line)
-        return line
-
-    def close(self) -> None:
-        pass
+        return "casino: " + "; ".join(parts)
 
 
 def parallel_env(**kwargs: Any) -> CasinoParallelEnv:

@@ -15,20 +15,11 @@ from typing import Any
 
 import numpy as np
 
-try:
-    from gymnasium import spaces
-    from pettingzoo import ParallelEnv
-except ImportError as exc:  # pragma: no cover - exercised only without the extra
-    raise ImportError(
-        "cptmarl.envs.lottery_pettingzoo needs pettingzoo and gymnasium: "
-        "pip install 'cptmarl[pettingzoo]'"
-    ) from exc
-
+from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, exposure, spaces
 from cptmarl.envs.lottery import LOTTERY_CASES, LotteryConfig
-from cptmarl.errors import UserError
 
 
-class LotteryParallelEnv(ParallelEnv):
+class LotteryParallelEnv(ScalarActionParallelEnv):
     """PettingZoo parallel risky-choice env; ``render_mode`` is None, "human" or "ansi"."""
 
     metadata = {"name": "cptmarl_lottery_v0", "render_modes": ["human", "ansi"]}
@@ -37,29 +28,14 @@ class LotteryParallelEnv(ParallelEnv):
         self, cases: tuple[str, ...] | list[str] | None = None, render_mode: str | None = None
     ) -> None:
         self.config = LotteryConfig() if cases is None else LotteryConfig(cases=tuple(cases))
-        if render_mode not in (None, "human", "ansi"):
-            raise UserError(f"render_mode must be None, 'human' or 'ansi', got {render_mode!r}")
-        self.render_mode = render_mode
         self.cases = [LOTTERY_CASES[c] for c in self.config.cases]
-        self.possible_agents = [c.name for c in self.cases]
-        self.agents: list[str] = []
-        self._rng = np.random.default_rng()
+        self._setup([c.name for c in self.cases], render_mode)
         self._last: dict[str, Any] | None = None
         n = len(self.cases)
         self._eye = np.eye(n, dtype=np.float32)
-        # one space object per agent, returned every time (PettingZoo's API test checks it)
         self.observation_spaces = {
             a: spaces.Box(0.0, 1.0, shape=(n,), dtype=np.float32) for a in self.possible_agents
         }
-        self.action_spaces = {
-            a: spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32) for a in self.possible_agents
-        }
-
-    def observation_space(self, agent: str) -> spaces.Box:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> spaces.Box:
-        return self.action_spaces[agent]
 
     def _obs(self) -> dict[str, np.ndarray]:
         return {a: self._eye[i].copy() for i, a in enumerate(self.possible_agents)}
@@ -73,17 +49,11 @@ class LotteryParallelEnv(ParallelEnv):
         self._last = None
         return self._obs(), {a: {} for a in self.agents}
 
-    def step(self, actions: dict[str, Any]):
-        if not self.agents:
-            return {}, {}, {}, {}, {}
-        missing = [a for a in self.agents if a not in actions]
-        if missing:
-            raise ValueError(f"no action for {', '.join(missing)}")
+    def _step(self, actions: list[float]):
         draws = self._rng.random(len(self.cases))
         rewards, infos, last = {}, {}, {}
         for i, (a, c) in enumerate(zip(self.agents, self.cases, strict=True)):
-            act = float(np.asarray(actions[a], dtype=np.float64).reshape(-1)[0])
-            theta = min(max((act + 1.0) / 2.0, 0.0), 1.0)
+            theta = exposure(actions[i])
             risky = c.x_win if draws[i] < c.p else c.x_lose
             rewards[a] = theta * risky + (1.0 - theta) * c.sure
             infos[a] = {"exposure": theta, "risky_outcome": risky}
@@ -93,25 +63,14 @@ class LotteryParallelEnv(ParallelEnv):
         truncs = {a: False for a in self.agents}
         self._last = last
         self.agents = []
-        if self.render_mode == "human":
-            self.render()
         return obs, rewards, terms, truncs, infos
 
-    def render(self) -> str | None:
-        """A one-line text summary of the last decisions (printed in "human" mode)."""
-        if self.render_mode is None:
-            return None
+    def _render_line(self) -> str:
+        """The last decisions."""
         if self._last is None:
-            line = f"lottery: cases {', '.join(self.possible_agents)}, waiting for exposures"
-        else:
-            parts = [f"{a} theta={t:.2f} X={x:g} R={r:.2f}" for a, (t, x, r) in self._last.items()]
-            line = "lottery: " + "; ".join(parts)
-        if self.render_mode == "human":
-            print(line)
-        return line
-
-    def close(self) -> None:
-        pass
+            return f"lottery: cases {', '.join(self.possible_agents)}, waiting for exposures"
+        parts = [f"{a} theta={t:.2f} X={x:g} R={r:.2f}" for a, (t, x, r) in self._last.items()]
+        return "lottery: " + "; ".join(parts)
 
 
 def parallel_env(**kwargs: Any) -> LotteryParallelEnv:
