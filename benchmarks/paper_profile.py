@@ -1,6 +1,6 @@
 """The least time the paper profile's updates can take on this machine: their matmuls alone.
 
-    python benchmarks/paper_profile.py --measured docs/reproduction docs/spread-settings
+    python benchmarks/paper_profile.py --measured benchmarks/results/paper-profile-run
 
 For every run of ``cptmarl reproduce --profile paper`` (its preset under the paper profile, with
 the profile's seeds), one real update is recorded after one iteration of rollouts, and its
@@ -13,8 +13,13 @@ the train time each run took in the first of those reproductions that recorded o
 (``wall_s`` in ``runs/<preset>/metrics.csv``: rollouts and updates, no start-up or
 evaluation).
 
-Writes benchmarks/results/paper_profile.md. Target of issue 9: the paper profile in <= 30 minutes
-on 2 cores.
+The floor is measured twice: with one core busy (one replay at a time, the rest of the machine
+idle) and with every core busy (``--jobs`` replays at once, each run in its own process, as
+``cptmarl reproduce --jobs 2`` trains them). Where cores share caches, memory bandwidth or a
+host, the second is the least time the runs can take when they are trained side by side.
+
+Writes benchmarks/results/paper_profile.md. Targets: issue 9, the paper profile in <= 30
+minutes on 2 cores; issue 25, the runs' iterations within 1.3x of their floor.
 
     python benchmarks/paper_profile.py --slice 12 --presets tag-baseline spread-moderate
 
@@ -34,6 +39,9 @@ import platform
 import statistics
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
+from functools import partial
+from multiprocessing import get_context
 from pathlib import Path
 
 import torch
@@ -53,6 +61,7 @@ from cptmarl.training.config import compiles, load_config  # noqa: E402
 from cptmarl.training.runner import Trainer  # noqa: E402
 
 TARGET_MIN = 30.0
+TARGET_RATIO = 1.3
 
 
 def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
@@ -70,6 +79,18 @@ def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, i
     seconds = replay_seconds(calls, repeats=repeats, rounds=3)
     gflop = sum(c.flops for c in calls) / 1e9
     return seconds, gflop, iterations * per_iteration, seeds, iterations
+
+
+def _one_thread() -> None:
+    torch.set_num_threads(1)
+
+
+def floors_busy(presets: list[str], repeats: int, jobs: int) -> list[tuple]:
+    """``update_floor_s`` of every preset, ``jobs`` of them measured at once (one process
+    each, the longest first handed out first, as the reproduction schedules its runs)."""
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_one_thread) as pool:
+        return list(pool.map(partial(update_floor_s, repeats=repeats), presets))
 
 
 def slice_rows(presets: list[str], iterations: int, repeats: int) -> list[str]:
@@ -134,6 +155,12 @@ def main() -> None:
         type=Path,
         default=Path(__file__).resolve().parent / "results" / "paper_profile.md",
     )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="replays at once for the busy floor (default: the cores; 1: no busy floor)",
+    )
     parser.add_argument("--slice", type=int, default=None, metavar="ITERATIONS")
     parser.add_argument("--presets", nargs="+", default=None, help="with --slice")
     args = parser.parse_args()
@@ -161,22 +188,55 @@ def main() -> None:
         print(f"wrote {out}")
         return
 
-    rows, floor_total, measured_total, floor_of_measured = [], 0.0, 0.0, 0.0
-    for preset in presets_for(list(EXPERIMENTS)):
-        per_update, gflop, updates, seeds, iterations = update_floor_s(preset, args.repeats)
+    presets = presets_for(list(EXPERIMENTS))
+    alone = [update_floor_s(p, args.repeats) for p in presets]
+    busy = floors_busy(presets, args.repeats, args.jobs) if args.jobs > 1 else None
+    rows = []
+    floor_total, busy_total = 0.0, 0.0
+    measured_total, floor_of_measured, busy_of_measured = 0.0, 0.0, 0.0
+    for i, preset in enumerate(presets):
+        per_update, gflop, updates, seeds, iterations = alone[i]
         floor = per_update * updates
         floor_total += floor
+        busy_floor = busy[i][0] * updates if busy else None
+        busy_total += busy_floor or 0.0
         got = next((t for d in args.measured if (t := measured_train_s(d / "runs" / preset))), None)
         if got is not None:
             measured_total += got
             floor_of_measured += floor
-        rows.append(
-            f"| {preset} | {seeds} | {iterations} | {updates} | {gflop:.2f} | "
-            f"{per_update * 1e3:.1f} | {floor / 60:.2f} | "
-            + (f"{got / 60:.2f} | {got / floor:.2f}x |" if got is not None else "- | - |")
-        )
+            busy_of_measured += busy_floor or 0.0
+        cells = [
+            preset,
+            str(seeds),
+            str(iterations),
+            str(updates),
+            f"{gflop:.2f}",
+            f"{per_update * 1e3:.1f}",
+            f"{floor / 60:.2f}",
+        ]
+        if busy:
+            cells.append(f"{busy_floor / 60:.2f}")
+        cells.append(f"{got / 60:.2f}" if got is not None else "-")
+        cells.append(f"{got / floor:.2f}x" if got is not None else "-")
+        if busy:
+            cells.append(f"{got / busy_floor:.2f}x" if got is not None else "-")
+        rows.append("| " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
 
+    header = [
+        "preset",
+        "seeds",
+        "iterations",
+        "updates",
+        "GFLOP per update",
+        "matmuls per update (ms)",
+        "floor (min)",
+    ]
+    if busy:
+        header.append(f"floor, {args.jobs} cores busy (min)")
+    header += ["measured iterations (min)", "measured / floor"]
+    if busy:
+        header.append("measured / busy floor")
     wall_floor = floor_total / cores / 60
     lines = [
         "# Paper profile: the matmul floor",
@@ -187,27 +247,44 @@ def main() -> None:
         "",
         "Per run of the paper profile: one update's GEMMs (forward and backward, all agents and "
         "seeds stacked) replayed alone, times the run's updates. Nothing else an update or a "
-        "rollout does is counted, so no implementation of these budgets can be faster.",
+        "rollout does is counted, so no implementation of these budgets can be faster. "
+        "Floor: one replay at a time, the other cores idle"
+        + (
+            f"; busy floor: {args.jobs} replays at once, one process each, as the "
+            "reproduction trains its runs."
+            if busy
+            else "."
+        ),
         "",
-        "| preset | seeds | iterations | updates | GFLOP per update | matmuls per update "
-        "(ms) | floor (min) | measured iterations (min) | measured / floor |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
         *rows,
         "",
-        f"- Sum of the runs' floors: {floor_total / 60:.1f} min of one core.",
+        f"- Sum of the runs' floors: {floor_total / 60:.1f} min of one core"
+        + (f" ({busy_total / 60:.1f} min with {args.jobs} cores busy)." if busy else "."),
         f"- On {cores} cores, every core busy throughout: at least **{wall_floor:.1f} min** of "
         f"wall time (target <= {TARGET_MIN:.0f} min: "
         f"{'possible' if wall_floor <= TARGET_MIN else 'not possible at these budgets'}).",
     ]
     if floor_of_measured > 0:
         where = ", ".join(f"`{d}`" for d in args.measured)
+        ratio = measured_total / floor_of_measured
+        verdict = "met" if ratio <= TARGET_RATIO else "missed"
         lines.append(
             f"- Runs with a measured iteration time in {where}: "
             f"{measured_total / 60:.1f} min against a floor of {floor_of_measured / 60:.1f} min "
-            f"({measured_total / floor_of_measured:.2f}x)."
+            f"({ratio:.2f}x; target <= {TARGET_RATIO}x: {verdict})."
         )
+        if busy:
+            busy_ratio = measured_total / busy_of_measured
+            lines.append(
+                f"- The same against the floor with {args.jobs} cores busy: "
+                f"{measured_total / 60:.1f} min against {busy_of_measured / 60:.1f} min "
+                f"({busy_ratio:.2f}x; target <= {TARGET_RATIO}x: "
+                f"{'met' if busy_ratio <= TARGET_RATIO else 'missed'})."
+            )
     args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    print("\n".join(lines[-3:]))
+    print("\n".join(lines[-4:]))
     print(f"wrote {args.out}")
 
 

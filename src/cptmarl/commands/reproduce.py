@@ -23,7 +23,7 @@ def register(subparsers) -> None:
         default="paper",
         choices=("paper", "quick", "tiny"),
         help="paper (default: the authors' budgets, 5 seeds and 10 for the theory checks; "
-        "about 80 minutes on 2 cores), quick (<= 3 minutes on 2 cores, 3 seeds), tiny "
+        "about 110 minutes on 2 cores), quick (<= 3 minutes on 2 cores, 3 seeds), tiny "
         "(seconds; smoke test)",
     )
     parser.add_argument(
@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             f"{counts}\n{len(result.previews)} of {len(result.findings)} verdicts are previews: "
             "their runs trained below the checks' declared budgets (see the report's Settings "
             f"and budgets).\nThe verdicts at the declared budgets: {PAPER_REPORT} in the "
-            "cptmarl repository, the committed paper profile (--profile paper, about 80 min on "
+            "cptmarl repository, the committed paper profile (--profile paper, about 110 min on "
             "2 cores)."
         )
     else:

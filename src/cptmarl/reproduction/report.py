@@ -126,7 +126,7 @@ def preview_note(rep) -> tuple[str, str] | None:
         f"checks' declared budgets (listed under Settings and budgets). They show the pipeline "
         "at work, not whether the claims hold at those budgets. The verdicts at the declared "
         f"budgets are in the committed paper profile, `{PAPER_REPORT}` in the cptmarl "
-        "repository (`cptmarl reproduce --profile paper`, about 80 min on 2 cores)."
+        "repository (`cptmarl reproduce --profile paper`, about 110 min on 2 cores)."
     )
     return first, full
 

@@ -1,0 +1,72 @@
+env: spread
+env_kwargs:
+  n_agents: 2
+  n_landmarks: 2
+  reward: cover
+  max_steps: 100
+variant: dynamic
+agents:
+- alpha: 1.2
+  beta: 1.2
+  lam: 1.2
+  gamma: 0.5
+  delta: 0.69
+  weighting: tk
+  w_plus_const: 0.2
+  w_minus_const: 0.8
+- alpha: 0.3
+  beta: 0.3
+  lam: 1.5
+  gamma: 0.5
+  delta: 0.69
+  weighting: tk
+  w_plus_const: 0.2
+  w_minus_const: 0.8
+visibility: all
+iterations: 200
+num_envs: 10
+steps_per_iteration: 100
+updates_per_iteration: 100
+batch_size: 128
+buffer_size: 200000
+lr_actor: 0.0001
+lr_critic: 0.001
+gamma: 0.99
+tau: 0.01
+hidden:
+- 128
+- 128
+actor_warmup: 0
+preact_limit: null
+average_actor_from: null
+average_actor_of: weights
+sigma_start: 0.9
+sigma_end: 0.1
+nu: 1.0
+min_terminal: 2
+exp_clip: 10.0
+grad_clip: null
+adaptive:
+  kappa: 0.001
+  rho: 0.001
+  freeze_iterations: 20
+  update_every: 10
+  lr: 1.0
+n_quantiles: 64
+huber_kappa: 1.0
+critic_input: own
+distribution: quantile
+n_atoms: 8
+mixture_loss: crps
+cpt_outcome: episode
+seeds:
+- 0
+- 1
+- 2
+- 3
+- 4
+device: cpu
+threads: 1
+checkpoint_every: 10
+tensorboard: false
+compile: auto

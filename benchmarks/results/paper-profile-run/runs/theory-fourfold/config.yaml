@@ -1,0 +1,63 @@
+env: lottery
+env_kwargs: {}
+variant: distributional
+agents:
+  alpha: 0.88
+  beta: 0.88
+  lam: 2.25
+  gamma: 0.61
+  delta: 0.69
+  weighting: tk
+visibility: all
+iterations: 100
+num_envs: 64
+steps_per_iteration: 4
+updates_per_iteration: 50
+batch_size: 256
+buffer_size: 20000
+lr_actor: 0.0001
+lr_critic: 0.003
+gamma: 0.99
+tau: 0.01
+hidden:
+- 64
+- 64
+actor_warmup: 20
+preact_limit: 2.0
+average_actor_from: null
+average_actor_of: weights
+sigma_start: 1.0
+sigma_end: 0.5
+nu: 1.0
+min_terminal: 2
+exp_clip: 10.0
+grad_clip: null
+adaptive:
+  kappa: 0.001
+  rho: 0.001
+  freeze_iterations: 20
+  update_every: 10
+  lr: 1.0
+n_quantiles: 64
+huber_kappa: 1.0
+critic_input: own
+distribution: mixture
+n_atoms: 8
+mixture_loss: unit_mass
+cpt_outcome: episode
+seeds:
+- 0
+- 1
+- 2
+- 3
+- 4
+- 5
+- 6
+- 7
+- 8
+- 9
+device: cpu
+threads: 1
+checkpoint_every: 10
+tensorboard: false
+compile: true
