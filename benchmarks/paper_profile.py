@@ -87,7 +87,7 @@ def _one_thread() -> None:
 
 def floors_busy(presets: list[str], repeats: int, jobs: int) -> list[tuple]:
     """``update_floor_s`` of every preset, ``jobs`` of them measured at once (one process
-    each, the longest first handed out first, as the reproduction schedules its runs)."""
+    each, in the profile's order), so that every core replays GEMMs while one is timed."""
     ctx = get_context("spawn")
     with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_one_thread) as pool:
         return list(pool.map(partial(update_floor_s, repeats=repeats), presets))
