@@ -514,3 +514,29 @@ def test_an_action_average_needs_its_start():
 def test_average_actor_from_must_be_a_fraction(value):
     with pytest.raises(UserError, match="average_actor_from must be null"):
         tiny(average_actor_from=value)
+
+
+def test_iterations_flush_denormals_and_leave_the_mode_as_they_found_it():
+    """An iteration on the CPU flushes denormals (Adam's decaying moments are slow as
+    denormals) and turns the mode off after it, also when the iteration raises."""
+    denormal = torch.tensor(1e-40, dtype=torch.float32)
+    seen = []
+    trainer = Trainer(tiny())
+    inner = trainer._run_iteration
+
+    def probe():
+        seen.append(float(denormal * 1.0))
+        return inner()
+
+    trainer._run_iteration = probe
+    trainer.run_iteration()
+    assert seen == [0.0]
+    assert float(denormal * 1.0) > 0.0
+
+    def fail():
+        raise RuntimeError("boom")
+
+    trainer._run_iteration = fail
+    with pytest.raises(RuntimeError):
+        trainer.run_iteration()
+    assert float(denormal * 1.0) > 0.0

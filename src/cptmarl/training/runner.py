@@ -230,7 +230,22 @@ class Trainer:
 
     # --------------------------------------------------------------------------- one iteration
     def run_iteration(self) -> list[dict[str, Any]]:
-        """Collect one iteration's frames, run its updates, return its metrics rows."""
+        """Collect one iteration's frames, run its updates, return its metrics rows.
+
+        On the CPU the iteration runs with denormal floats flushed to zero (and the mode is
+        turned off again after it): Adam's moments of weights whose gradients stay near 0 decay
+        into denormals, which the CPU computes slowly. In the paper profile's spread-moderate,
+        51951 of the 245760 first moments of one critic weight were denormal by the end, and
+        its late compiled updates took 2.01-2.07 s per iteration with them, 1.74-1.88 s
+        flushed."""
+        flush = self.setup.device.type == "cpu" and torch.set_flush_denormal(True)
+        try:
+            return self._run_iteration()
+        finally:
+            if flush:
+                torch.set_flush_denormal(False)
+
+    def _run_iteration(self) -> list[dict[str, Any]]:
         it = self.iteration
         sigma = sigma_at(self.config, it)
         t0 = time.perf_counter()
