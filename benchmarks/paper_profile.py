@@ -18,8 +18,20 @@ idle) and with every core busy (``--jobs`` replays at once, each run in its own 
 ``cptmarl reproduce --jobs 2`` trains them). Where cores share caches, memory bandwidth or a
 host, the second is the least time the runs can take when they are trained side by side.
 
-Writes benchmarks/results/paper_profile.md. Targets: issue 9, the paper profile in <= 30
-minutes on 2 cores; issue 25, the runs' iterations within 1.3x of their floor.
+Writes benchmarks/results/paper_profile.md, and the floors it measured to
+benchmarks/results/paper_profile.json. Targets: issue 9, the paper profile in <= 30 minutes on 2
+cores; issue 25, the runs' iterations within 1.3x of their floor.
+
+With ``--measured``, a second table splits each run's iterations into what they spend: updates
+at the run's early rate (iterations 1-5), the slowdown of the later iterations beyond that rate,
+the first iteration beyond a steady one (the compile, mostly) with any later stall of more than
+twice the run's median update, and the rollouts (``env_steps_per_s`` in ``metrics.csv``).
+
+    python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json \
+        --measured benchmarks/results/paper-profile-run
+
+takes the floors from that file instead of measuring them: a run's time compares only with
+floors measured on the machine that ran it.
 
     python benchmarks/paper_profile.py --slice 12 --presets tag-baseline spread-moderate
 
@@ -34,6 +46,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import json
 import os
 import platform
 import statistics
@@ -134,14 +147,146 @@ def seeds_for(preset: str) -> list[int]:
 def measured_train_s(run_dir: Path) -> float | None:
     """Seconds the run's iterations took (rollouts + updates: ``wall_s`` of ``metrics.csv``,
     one value per iteration shared by its seeds' rows); None without a metrics file."""
-    walls: dict[int, float] = {}
+    split = time_split(run_dir)
+    return None if split is None else split.total_s
+
+
+@dataclasses.dataclass(frozen=True)
+class TimeSplit:
+    """What a run's iterations spent, in seconds (they add up to the ``wall_s`` sum)."""
+
+    early_updates_s: float  # every iteration's updates at the median rate of iterations 1-5
+    later_s: float  # what the updates of iterations 1.. took beyond that rate (stalls apart)
+    stalls_s: float  # iteration 0 beyond a steady one (the compile) + later stalls
+    rollouts_s: float
+
+    @property
+    def total_s(self) -> float:
+        return self.early_updates_s + self.later_s + self.stalls_s + self.rollouts_s
+
+
+def time_split(run_dir: Path) -> TimeSplit | None:
+    """Split ``run_dir``'s iterations (its ``metrics.csv``) into a :class:`TimeSplit`.
+
+    Per iteration: rollout seconds = seeds x frames / ``env_steps_per_s``, update seconds =
+    ``wall_s`` minus that. A stall is iteration 0's update beyond the early rate (the median
+    of iterations 1-5), or a later update of more than twice the run's median, beyond that
+    median. None without a readable metrics file.
+    """
+    per_iteration: dict[int, tuple[float, int, float]] = {}
+    seeds: set[str] = set()
     try:
         with open(run_dir / "metrics.csv", newline="", encoding="utf-8") as f:
             for row in csv.DictReader(f):
-                walls[int(row["iteration"])] = float(row["wall_s"])
+                seeds.add(row["seed"])
+                per_iteration.setdefault(
+                    int(row["iteration"]),
+                    (float(row["wall_s"]), int(row["frames"]), float(row["env_steps_per_s"])),
+                )
     except (OSError, KeyError, ValueError):
         return None
-    return sum(walls.values()) or None
+    if not per_iteration:
+        return None
+    rollouts, updates, frames_before = [], [], 0
+    for it in sorted(per_iteration):
+        wall, frames, steps_per_s = per_iteration[it]
+        rollout = len(seeds) * (frames - frames_before) / steps_per_s if steps_per_s else 0.0
+        frames_before = frames
+        rollouts.append(rollout)
+        updates.append(wall - rollout)
+    early = statistics.median(updates[1:6]) if len(updates) > 1 else updates[0]
+    median = statistics.median(updates)
+    stalls = max(0.0, updates[0] - early) + sum(u - median for u in updates[1:] if u > 2 * median)
+    early_total = early * len(updates)
+    return TimeSplit(
+        early_updates_s=early_total,
+        later_s=sum(updates) - stalls - early_total,
+        stalls_s=stalls,
+        rollouts_s=sum(rollouts),
+    )
+
+
+def measure_floors(presets: list[str], repeats: int, jobs: int) -> dict[str, dict]:
+    """Per preset: its sizes and its floor alone and (``jobs`` > 1) with every core busy."""
+    alone = [update_floor_s(p, repeats) for p in presets]
+    busy = floors_busy(presets, repeats, jobs) if jobs > 1 else None
+    floors = {}
+    for i, preset in enumerate(presets):
+        per_update, gflop, updates, seeds, iterations = alone[i]
+        floors[preset] = {
+            "seeds": seeds,
+            "iterations": iterations,
+            "updates": updates,
+            "gflop_per_update": round(gflop, 4),
+            "matmuls_per_update_ms": round(per_update * 1e3, 3),
+            "floor_s": round(per_update * updates, 2),
+            "busy_floor_s": round(busy[i][0] * updates, 2) if busy else None,
+        }
+    return floors
+
+
+def load_floors(path: Path, presets: list[str]) -> tuple[dict[str, dict], dict]:
+    """Floors and their record (machine, jobs, command) from a ``paper_profile.json``."""
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+        floors = record["floors"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        sys.exit(f"--floors {path}: not a paper_profile.json ({exc})")
+    missing = [p for p in presets if p not in floors]
+    if missing:
+        sys.exit(f"--floors {path}: no floor for {', '.join(missing)}; measure them again")
+    return floors, record
+
+
+def breakdown_lines(presets: list[str], floors: dict[str, dict], measured: list[Path]) -> list[str]:
+    """The table of where each measured run's time goes, and its totals."""
+    rows, totals = [], [0.0] * 6
+    for preset in presets:
+        split = next((t for d in measured if (t := time_split(d / "runs" / preset))), None)
+        if split is None:
+            continue
+        floor = floors[preset]["floor_s"]
+        parts = (
+            floor,
+            split.early_updates_s,
+            split.later_s,
+            split.stalls_s,
+            split.rollouts_s,
+            split.total_s,
+        )
+        totals = [t + x for t, x in zip(totals, parts, strict=True)]
+        cells = [preset, *(f"{x / 60:.2f}" for x in parts), f"{split.total_s / floor:.2f}x"]
+        rows.append("| " + " | ".join(cells) + " |")
+    if not rows:
+        return []
+    floor, early, later, stalls, rollouts, total = totals
+    cells = ["**all**", *(f"**{x / 60:.1f}**" for x in totals), f"**{total / floor:.2f}x**"]
+    rows.append("| " + " | ".join(cells) + " |")
+    beyond = total - floor
+    share = {
+        "updates at their early rate, beyond the floor": early - floor,
+        "later iterations' slowdown": later,
+        "first iterations (compiles) and stalls": stalls,
+        "rollouts": rollouts,
+    }
+    return [
+        "",
+        "## Where the measured time goes",
+        "",
+        "Each run's iterations split by `time_split` (this script): updates at the rate of "
+        "iterations 1-5, what later updates took beyond it, iteration 0 beyond a steady one "
+        "(its compile) plus any later update of more than twice the run's median, and the "
+        "rollouts. All in minutes of one core.",
+        "",
+        "| preset | floor | updates at their early rate | later slowdown | first iteration "
+        "and stalls | rollouts | measured | measured / floor |",
+        "|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"- Beyond the floor: {beyond / 60:.1f} min, "
+        + "; ".join(f"{name} {x / 60:.1f} min ({x / beyond:.0%})" for name, x in share.items())
+        + ".",
+    ]
 
 
 def main() -> None:
@@ -160,6 +305,12 @@ def main() -> None:
         type=int,
         default=os.cpu_count() or 1,
         help="replays at once for the busy floor (default: the cores; 1: no busy floor)",
+    )
+    parser.add_argument(
+        "--floors",
+        type=Path,
+        default=None,
+        help="take the floors from this paper_profile.json instead of measuring them",
     )
     parser.add_argument("--slice", type=int, default=None, metavar="ITERATIONS")
     parser.add_argument("--presets", nargs="+", default=None, help="with --slice")
@@ -189,16 +340,38 @@ def main() -> None:
         return
 
     presets = presets_for(list(EXPERIMENTS))
-    alone = [update_floor_s(p, args.repeats) for p in presets]
-    busy = floors_busy(presets, args.repeats, args.jobs) if args.jobs > 1 else None
+    if args.floors is not None:
+        floors, record = load_floors(args.floors, presets)
+        machine = (
+            f"{record.get('machine', '?')} (floors from `{args.floors}`, {record.get('date', '?')})"
+        )
+        jobs = int(record.get("jobs", 1))
+        cores = int(record.get("cores", cores))
+    else:
+        floors = measure_floors(presets, args.repeats, args.jobs)
+        machine = cpu_model()
+        jobs = args.jobs
+        record = {
+            "machine": machine,
+            "cores": cores,
+            "jobs": jobs,
+            "torch": torch.__version__,
+            "date": time.strftime("%Y-%m-%d", time.gmtime()),
+            "command": f"python benchmarks/paper_profile.py {' '.join(sys.argv[1:])}".rstrip(),
+            "floors": floors,
+        }
+        floors_out = args.out.with_suffix(".json")
+        tmp = floors_out.with_name(floors_out.name + ".tmp")
+        tmp.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+        tmp.replace(floors_out)
+    busy = jobs > 1 and all(floors[p]["busy_floor_s"] is not None for p in presets)
     rows = []
     floor_total, busy_total = 0.0, 0.0
     measured_total, floor_of_measured, busy_of_measured = 0.0, 0.0, 0.0
-    for i, preset in enumerate(presets):
-        per_update, gflop, updates, seeds, iterations = alone[i]
-        floor = per_update * updates
+    for preset in presets:
+        f = floors[preset]
+        floor, busy_floor = f["floor_s"], f["busy_floor_s"] if busy else None
         floor_total += floor
-        busy_floor = busy[i][0] * updates if busy else None
         busy_total += busy_floor or 0.0
         got = next((t for d in args.measured if (t := measured_train_s(d / "runs" / preset))), None)
         if got is not None:
@@ -207,11 +380,11 @@ def main() -> None:
             busy_of_measured += busy_floor or 0.0
         cells = [
             preset,
-            str(seeds),
-            str(iterations),
-            str(updates),
-            f"{gflop:.2f}",
-            f"{per_update * 1e3:.1f}",
+            str(f["seeds"]),
+            str(f["iterations"]),
+            str(f["updates"]),
+            f"{f['gflop_per_update']:.2f}",
+            f"{f['matmuls_per_update_ms']:.1f}",
             f"{floor / 60:.2f}",
         ]
         if busy:
@@ -233,7 +406,7 @@ def main() -> None:
         "floor (min)",
     ]
     if busy:
-        header.append(f"floor, {args.jobs} cores busy (min)")
+        header.append(f"floor, {jobs} cores busy (min)")
     header += ["measured iterations (min)", "measured / floor"]
     if busy:
         header.append("measured / busy floor")
@@ -242,15 +415,15 @@ def main() -> None:
         "# Paper profile: the matmul floor",
         "",
         f"Command: `python benchmarks/paper_profile.py {' '.join(sys.argv[1:])}`".rstrip(),
-        f"Machine: {cpu_model()}, {cores} cores, one torch thread per run, torch "
-        f"{torch.__version__}, Python {platform.python_version()}",
+        f"Machine: {machine}, {cores} cores, one torch thread per run, "
+        f"torch {record.get('torch', torch.__version__)}, Python {platform.python_version()}",
         "",
         "Per run of the paper profile: one update's GEMMs (forward and backward, all agents and "
         "seeds stacked) replayed alone, times the run's updates. Nothing else an update or a "
         "rollout does is counted, so no implementation of these budgets can be faster. "
         "Floor: one replay at a time, the other cores idle"
         + (
-            f"; busy floor: {args.jobs} replays at once, one process each, as the "
+            f"; busy floor: {jobs} replays at once, one process each, as the "
             "reproduction trains its runs."
             if busy
             else "."
@@ -261,7 +434,7 @@ def main() -> None:
         *rows,
         "",
         f"- Sum of the runs' floors: {floor_total / 60:.1f} min of one core"
-        + (f" ({busy_total / 60:.1f} min with {args.jobs} cores busy)." if busy else "."),
+        + (f" ({busy_total / 60:.1f} min with {jobs} cores busy)." if busy else "."),
         f"- On {cores} cores, every core busy throughout: at least **{wall_floor:.1f} min** of "
         f"wall time (target <= {TARGET_MIN:.0f} min: "
         f"{'possible' if wall_floor <= TARGET_MIN else 'not possible at these budgets'}).",
@@ -278,12 +451,15 @@ def main() -> None:
         if busy:
             busy_ratio = measured_total / busy_of_measured
             lines.append(
-                f"- The same against the floor with {args.jobs} cores busy: "
+                f"- The same against the floor with {jobs} cores busy: "
                 f"{measured_total / 60:.1f} min against {busy_of_measured / 60:.1f} min "
                 f"({busy_ratio:.2f}x; target <= {TARGET_RATIO}x: "
                 f"{'met' if busy_ratio <= TARGET_RATIO else 'missed'})."
             )
-    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    lines += breakdown_lines(presets, floors, args.measured)
+    tmp = args.out.with_name(args.out.name + ".tmp")
+    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    tmp.replace(args.out)
     print("\n".join(lines[-4:]))
     print(f"wrote {args.out}")
 

@@ -24,3 +24,44 @@ def test_gpu_script_without_a_gpu_writes_not_measured(tmp_path):
     text = out.read_text()
     assert "not measured" in text and "no CUDA device" in text
     assert "s per iteration" not in text  # no timing is claimed
+
+
+def _paper_profile():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        import paper_profile
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    return paper_profile
+
+
+def test_time_split_of_a_runs_metrics(tmp_path):
+    # 2 seeds, 1000 frames per iteration per seed: rollout = 2000 / env_steps_per_s
+    walls = [30.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.5, 9.0, 3.5]  # a compile, a stall at 7
+    rows = ["iteration,seed,frames,wall_s,env_steps_per_s"]
+    for it, wall in enumerate(walls):
+        for seed in (0, 1):
+            rows.append(f"{it},{seed},{1000 * (it + 1)},{wall},4000")
+    (tmp_path / "metrics.csv").write_text("\n".join(rows) + "\n")
+    split = _paper_profile().time_split(tmp_path)
+    assert split.rollouts_s == pytest.approx(0.5 * 9)
+    # updates 29.5, 2.5 x5, 3.0, 8.5, 3.0: early rate 2.5, median 2.5
+    assert split.early_updates_s == pytest.approx(2.5 * 9)
+    assert split.stalls_s == pytest.approx((29.5 - 2.5) + (8.5 - 2.5))
+    assert split.later_s == pytest.approx(0.5 + 0.5)
+    assert split.total_s == pytest.approx(sum(walls))
+    assert _paper_profile().time_split(tmp_path / "absent") is None
+
+
+def test_paper_profile_floors_file_must_hold_every_preset(tmp_path):
+    floors = tmp_path / "floors.json"
+    floors.write_text('{"floors": {"tag-baseline": {}}}')
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "paper_profile.py"), "--floors", str(floors)],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "OMP_NUM_THREADS": "1"},
+    )
+    assert done.returncode != 0
+    assert done.stderr.strip().splitlines()[-1].startswith(f"--floors {floors}: no floor for ")
+    assert "Traceback" not in done.stderr
