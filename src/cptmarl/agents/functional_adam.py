@@ -43,6 +43,29 @@ def adam_state(opt: torch.optim.Adam) -> tuple[list[torch.Tensor], ...]:
     )
 
 
+@torch.library.custom_op("cptmarl::adam_scales", mutates_args=())
+def adam_scales(
+    step: torch.Tensor, lr: float, beta1: float, beta2: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Adam's step-dependent scalars after ``step`` steps: ``lr / (1 - beta1**step)`` and
+    ``sqrt(1 - beta2**step)``, 0-d tensors.
+
+    Why an opaque op: inductor fuses these 0-d computations into the loop over a parameter's
+    entries and evaluates the two ``pow`` once per vector of 8 floats, which made a compiled
+    Adam step 2.6x slower than torch's fused Adam (2.25 ms against 5.86 ms for the 706720
+    weights of a theory auction's critics on one thread). Computed here, they are two
+    buffers the loop only reads. In float64 (as torch's fused Adam on the CPU): ``1 - beta2**step``
+    loses most of its float32 digits to cancellation in the first steps.
+    """
+    s = step.to(torch.float64)
+    return (lr / (1.0 - beta1**s)).to(step.dtype), (1.0 - beta2**s).sqrt().to(step.dtype)
+
+
+@adam_scales.register_fake
+def _adam_scales_fake(step, lr, beta1, beta2):
+    return step.new_empty(()), step.new_empty(())
+
+
 @torch.no_grad()
 def adam_step_(
     params: Sequence[torch.Tensor],
@@ -55,12 +78,17 @@ def adam_step_(
     betas: tuple[float, float],
     eps: float,
 ) -> None:
-    """One Adam step of every ``params[k]`` along ``grads[k]``, all tensors updated in place."""
+    """One Adam step of every ``params[k]`` along ``grads[k]``, all tensors updated in place.
+
+    Every parameter must have taken the same number of steps, as torch's Adam steps all the
+    parameters of a group together: the step-dependent scalars come from ``steps[0]``.
+    """
     beta1, beta2 = betas
-    for p, g, m, v, step in zip(params, grads, exp_avgs, exp_avg_sqs, steps, strict=True):
+    for step in steps:
         step.add_(1.0)
+    step_size, bias_correction2_sqrt = adam_scales(steps[0], lr, beta1, beta2)
+    for p, g, m, v in zip(params, grads, exp_avgs, exp_avg_sqs, strict=True):
         m.lerp_(g, 1.0 - beta1)
         v.mul_(beta2).addcmul_(g, g, value=1.0 - beta2)
-        step_size = lr / (1.0 - beta1**step)
-        denom = v.sqrt() / (1.0 - beta2**step).sqrt() + eps
+        denom = v.sqrt() / bias_correction2_sqrt + eps
         p.sub_(step_size * m / denom)
