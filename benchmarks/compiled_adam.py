@@ -47,16 +47,16 @@ def inline_adam_step_(params, grads, exp_avgs, exp_avg_sqs, steps, *, lr, betas,
 
 def measure(preset: str, form: str) -> dict:
     import torch
+    from paper_profile import seeds_for
 
     import cptmarl.agents.maddpg as maddpg
-    from cptmarl.reproduction.reproduce import is_theory, profile_seeds, run_mapping
+    from cptmarl.reproduction.reproduce import run_mapping
     from cptmarl.training.config import load_config
     from cptmarl.training.runner import Trainer
 
     if form == "inline":
         maddpg.adam_step_ = inline_adam_step_
-    paper_seeds, theory_seeds = profile_seeds("paper")
-    seeds = theory_seeds if is_theory(preset) else paper_seeds
+    seeds = seeds_for(preset)
     config = load_config(run_mapping(preset, "paper", seeds))
     config = dataclasses.replace(config, iterations=1, threads=1, compile=True)
     torch.set_num_threads(1)
