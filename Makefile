@@ -66,6 +66,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compile.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/quantile_loss.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json --measured benchmarks/results/paper-profile-run
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
 

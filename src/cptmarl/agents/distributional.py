@@ -105,14 +105,23 @@ def quantile_huber_loss(
 def _pairwise_quantile_huber(
     pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float
 ) -> torch.Tensor:
-    """:func:`quantile_huber_loss` over all ``M x M'`` pairs, for compiled updates: inductor
-    fuses these few elementwise steps and the reduction into one loop (and their gradient into
-    another), where the sort-based form calls torch's slow CPU sort and ``searchsorted``."""
-    u = target.unsqueeze(-2) - pred.unsqueeze(-1)  # [..., M, M']
+    """:func:`quantile_huber_loss` over all ``M x M'`` pairs, for compiled updates, where the
+    sort-based form calls torch's slow CPU sort and ``searchsorted``.
+
+    The loss and its gradient ``-mean_j w_kj clamp(u_kj, -kappa, kappa) / kappa`` are two
+    reductions of the same pairs, which inductor computes in one loop; returned as
+    ``loss + sum_k (p_k - stop_grad(p_k)) * grad_k``, whose value is the loss and whose
+    gradient is ``grad``. Autograd through the pairs would take a second loop over them (the
+    pairs are most of a 64-atom critic's update).
+    """
+    p = pred.detach()
+    u = target.unsqueeze(-2) - p.unsqueeze(-1)  # [..., M, M']
     a = u.abs()
     huber = torch.where(a <= kappa, 0.5 * u.square(), kappa * (a - 0.5 * kappa))
     weight = (taus.unsqueeze(-1) - (u < 0).to(u.dtype)).abs()
-    return (weight * huber).mean(-1).sum(-1) / kappa
+    loss = (weight * huber).mean(-1)  # [..., M]
+    grad = -(weight * u.clamp(-kappa, kappa)).mean(-1)
+    return (loss + (pred - p) * grad).sum(-1) / kappa
 
 
 def atom_probs(logits: torch.Tensor) -> torch.Tensor:
