@@ -111,8 +111,8 @@ def _pairwise_quantile_huber(
     The loss and its gradient ``-mean_j w_kj clamp(u_kj, -kappa, kappa) / kappa`` are two
     reductions of the same pairs, which inductor computes in one loop; returned as
     ``loss + sum_k (p_k - stop_grad(p_k)) * grad_k``, whose value is the loss and whose
-    gradient is ``grad``. Autograd through the pairs would take a second loop over them (the
-    pairs are most of a 64-atom critic's update).
+    gradient is ``grad``. Autograd through the pairs would take a second loop over them (in
+    the casino's compiled update, 64 atoms, the pairs took a third of its time).
     """
     p = pred.detach()
     u = target.unsqueeze(-2) - p.unsqueeze(-1)  # [..., M, M']
