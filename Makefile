@@ -67,6 +67,7 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compile.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/quantile_loss.py
+	$(BIN)/python benchmarks/allocator.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json --measured benchmarks/results/paper-profile-run
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
 

@@ -31,6 +31,7 @@ from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec  # noqa: E402
 from cptmarl.agents.replay import Batch  # noqa: E402
 from cptmarl.agents.risk import AgentRisk, build_profiles  # noqa: E402
 from cptmarl.cpt import CPTParams  # noqa: E402
+from cptmarl.training.allocator import keep_freed_memory  # noqa: E402
 
 N, D, A = 3, 14, 2  # our Simple Spread with 3 agents: 14 observations, 2 actions each
 
@@ -264,6 +265,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
+    keep_freed_memory()  # as a training process does (cptmarl.training.allocator)
 
     lines = [
         "# Learner benchmark",

@@ -30,6 +30,7 @@ from cptmarl.agents.replay import ReplayBuffer
 from cptmarl.agents.risk import build_profiles
 from cptmarl.errors import TrainingError, UserError
 from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
+from cptmarl.training.allocator import keep_freed_memory
 from cptmarl.training.config import TrainConfig, compiles, dump_config
 from cptmarl.training.fixed_policies import resolve_fixed_policies
 from cptmarl.training.io import (
@@ -77,6 +78,7 @@ class Setup:
 def build(config: TrainConfig) -> Setup:
     """Every seed's env copies, risk profiles and the learner, freshly initialised."""
     torch.set_num_threads(config.threads)
+    keep_freed_memory()  # process-wide, like the thread count (see training.allocator)
     device = resolve_device(config.device)
     env_seeds = [derive_seed(s, _ENV) for s in config.seeds]
     seed_envs = SeedEnvs(config.env, config.num_envs, device, env_seeds, dict(config.env_kwargs))
