@@ -11,7 +11,8 @@ budgets ask for. The profile's floor on the machine's cores is the sum over runs
 core count (each run on one thread, every core busy all the time). ``--measured DIR ...`` adds
 the train time each run took in the first of those reproductions that recorded one
 (``wall_s`` in ``runs/<preset>/metrics.csv``: rollouts and updates, no start-up or
-evaluation).
+evaluation), and, where the runs recorded it, their CPU time (``cpu_s``), which on a VM leaves
+out what the host took from the guest (steal; ``wall_s`` counts it).
 
 The floor is measured twice: with one core busy (one replay at a time, the rest of the machine
 idle) and with every core busy (``--jobs`` replays at once, each run in its own process, as
@@ -144,13 +145,6 @@ def seeds_for(preset: str) -> list[int]:
     return theory_seeds if is_theory(preset) else paper_seeds
 
 
-def measured_train_s(run_dir: Path) -> float | None:
-    """Seconds the run's iterations took (rollouts + updates: ``wall_s`` of ``metrics.csv``,
-    one value per iteration shared by its seeds' rows); None without a metrics file."""
-    split = time_split(run_dir)
-    return None if split is None else split.total_s
-
-
 @dataclasses.dataclass(frozen=True)
 class TimeSplit:
     """What a run's iterations spent, in seconds (they add up to the ``wall_s`` sum)."""
@@ -159,6 +153,9 @@ class TimeSplit:
     later_s: float  # what the updates of iterations 1.. took beyond that rate (stalls apart)
     stalls_s: float  # iteration 0 beyond a steady one (the compile) + later stalls
     rollouts_s: float
+    #: the iterations' summed ``cpu_s`` (CPU time of the run's process, without what a VM's
+    #: host took); None where ``metrics.csv`` has no such column (runs before it was added)
+    cpu_s: float | None = None
 
     @property
     def total_s(self) -> float:
@@ -174,15 +171,18 @@ def time_split(run_dir: Path) -> TimeSplit | None:
     median. None without a readable metrics file.
     """
     per_iteration: dict[int, tuple[float, int, float]] = {}
+    cpu: dict[int, float] = {}
     seeds: set[str] = set()
     try:
         with open(run_dir / "metrics.csv", newline="", encoding="utf-8") as f:
             for row in csv.DictReader(f):
                 seeds.add(row["seed"])
+                it = int(row["iteration"])
                 per_iteration.setdefault(
-                    int(row["iteration"]),
-                    (float(row["wall_s"]), int(row["frames"]), float(row["env_steps_per_s"])),
+                    it, (float(row["wall_s"]), int(row["frames"]), float(row["env_steps_per_s"]))
                 )
+                if row.get("cpu_s"):
+                    cpu.setdefault(it, float(row["cpu_s"]))
     except (OSError, KeyError, ValueError):
         return None
     if not per_iteration:
@@ -203,6 +203,7 @@ def time_split(run_dir: Path) -> TimeSplit | None:
         later_s=sum(updates) - stalls - early_total,
         stalls_s=stalls,
         rollouts_s=sum(rollouts),
+        cpu_s=sum(cpu.values()) if cpu.keys() == per_iteration.keys() else None,
     )
 
 
@@ -368,16 +369,21 @@ def main() -> None:
     rows = []
     floor_total, busy_total = 0.0, 0.0
     measured_total, floor_of_measured, busy_of_measured = 0.0, 0.0, 0.0
+    cpu_total, floor_of_cpu = 0.0, 0.0
     for preset in presets:
         f = floors[preset]
         floor, busy_floor = f["floor_s"], f["busy_floor_s"] if busy else None
         floor_total += floor
         busy_total += busy_floor or 0.0
-        got = next((t for d in args.measured if (t := measured_train_s(d / "runs" / preset))), None)
+        split = next((t for d in args.measured if (t := time_split(d / "runs" / preset))), None)
+        got = None if split is None else split.total_s
         if got is not None:
             measured_total += got
             floor_of_measured += floor
             busy_of_measured += busy_floor or 0.0
+        if split is not None and split.cpu_s is not None:
+            cpu_total += split.cpu_s
+            floor_of_cpu += floor
         cells = [
             preset,
             str(f["seeds"]),
@@ -456,6 +462,13 @@ def main() -> None:
                 f"({busy_ratio:.2f}x; target <= {TARGET_RATIO}x: "
                 f"{'met' if busy_ratio <= TARGET_RATIO else 'missed'})."
             )
+    if floor_of_cpu > 0:
+        cpu_ratio = cpu_total / floor_of_cpu
+        lines.append(
+            f"- Their CPU time (`cpu_s`: the training process's, without what a VM's host took "
+            f"from it; without the compiler's worker processes): {cpu_total / 60:.1f} min "
+            f"against a floor of {floor_of_cpu / 60:.1f} min ({cpu_ratio:.2f}x)."
+        )
     lines += breakdown_lines(presets, floors, args.measured)
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -50,7 +50,17 @@ def test_time_split_of_a_runs_metrics(tmp_path):
     assert split.stalls_s == pytest.approx((29.5 - 2.5) + (8.5 - 2.5))
     assert split.later_s == pytest.approx(0.5 + 0.5)
     assert split.total_s == pytest.approx(sum(walls))
+    assert split.cpu_s is None  # a run from before cpu_s was recorded
     assert _paper_profile().time_split(tmp_path / "absent") is None
+
+
+def test_time_split_sums_cpu_s_where_every_iteration_has_it(tmp_path):
+    rows = ["iteration,seed,frames,wall_s,env_steps_per_s,cpu_s"]
+    for it, (wall, cpu) in enumerate([(4.0, 3.0), (2.0, 1.5), (2.5, 2.0)]):
+        for seed in (0, 1):
+            rows.append(f"{it},{seed},{1000 * (it + 1)},{wall},4000,{cpu}")
+    (tmp_path / "metrics.csv").write_text("\n".join(rows) + "\n")
+    assert _paper_profile().time_split(tmp_path).cpu_s == pytest.approx(6.5)
 
 
 def test_paper_profile_floors_file_must_hold_every_preset(tmp_path):

@@ -22,7 +22,7 @@ from cptmarl.training.config import load_config
 from cptmarl.training.runner import CHECKPOINT, train
 
 ROOT = Path(__file__).resolve().parents[1]
-TIMING = ("env_steps_per_s", "updates_per_s", "wall_s")
+TIMING = ("env_steps_per_s", "updates_per_s", "wall_s", "cpu_s")
 
 
 def tiny(**kw):

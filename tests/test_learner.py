@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import math
+import time
 
 import pytest
 import torch
@@ -24,7 +25,7 @@ from cptmarl.training.config import load_config
 from cptmarl.training.runner import Trainer, adaptive_due, train
 
 TK92 = CPTParams(0.88, 0.88, 2.25, 0.61, 0.69)
-TIMING = ("env_steps_per_s", "updates_per_s", "wall_s")
+TIMING = ("env_steps_per_s", "updates_per_s", "wall_s", "cpu_s")
 
 
 def tiny(**kw):
@@ -540,3 +541,24 @@ def test_iterations_flush_denormals_and_leave_the_mode_as_they_found_it():
     with pytest.raises(RuntimeError):
         trainer.run_iteration()
     assert float(denormal * 1.0) > 0.0
+
+
+def test_cpu_s_counts_the_iterations_cpu_time_not_its_waits():
+    """``cpu_s`` is the CPU time the iteration's process spent, which on a VM leaves out what
+    the host took; ``wall_s`` is its wall time. An iteration that sleeps 0.3 s beside 0.2 s of
+    work has a wall time of at least 0.5 s and a CPU time of at least 0.2 s but well under
+    0.5 s."""
+    trainer = Trainer(tiny())
+    inner = trainer._updates
+
+    def work_and_wait(it):
+        start = time.process_time()
+        while time.process_time() - start < 0.2:
+            pass
+        time.sleep(0.3)
+        return inner(it)
+
+    trainer._updates = work_and_wait
+    row = trainer.run_iteration()[0]
+    assert row["wall_s"] >= 0.5
+    assert 0.2 <= row["cpu_s"] < 0.45

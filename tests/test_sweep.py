@@ -258,7 +258,7 @@ def local_ray():
 def _timing_free(path: Path) -> list[dict]:
     rows = _csv_rows(path)
     for r in rows:
-        for k in ("wall_s", "env_steps_per_s", "updates_per_s"):
+        for k in ("wall_s", "cpu_s", "env_steps_per_s", "updates_per_s"):
             r.pop(k, None)
     return rows
 

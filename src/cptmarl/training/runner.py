@@ -250,7 +250,7 @@ class Trainer:
     def _run_iteration(self) -> list[dict[str, Any]]:
         it = self.iteration
         sigma = sigma_at(self.config, it)
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.process_time()
         rollout = self._rollout(it, sigma)
         rollout_s = time.perf_counter() - t0
         self.frames += self.E * self.config.steps_per_iteration
@@ -259,7 +259,8 @@ class Trainer:
         if averaging_due(self.config, it):
             self.setup.learner.add_to_average(self._recorded_obs())
         update_s = time.perf_counter() - t1
-        rows = self._rows(it, sigma, rollout, stats, rollout_s, update_s)
+        cpu_s = time.process_time() - cpu0
+        rows = self._rows(it, sigma, rollout, stats, rollout_s, update_s, cpu_s)
         self.iteration += 1
         self.rows.extend(rows)
         return rows
@@ -381,6 +382,7 @@ class Trainer:
         stats: dict[str, torch.Tensor],
         rollout_s: float,
         update_s: float,
+        cpu_s: float,
     ) -> list[dict[str, Any]]:
         cfg, s = self.config, self.setup
         names = s.agent_names
@@ -429,6 +431,10 @@ class Trainer:
             row["env_steps_per_s"] = self.S * steps / max(rollout_s, 1e-9)
             row["updates_per_s"] = n_updates / max(update_s, 1e-9) if n_updates else 0.0
             row["wall_s"] = rollout_s + update_s
+            # CPU seconds of this process's threads over the same span: on a VM they leave out
+            # what the host took (steal), so they compare runs where wall_s cannot; they leave
+            # out helper processes too (the compiler's workers in a first compiled iteration)
+            row["cpu_s"] = cpu_s
             rows.append(row)
         for row in rows:
             for k, v in row.items():
