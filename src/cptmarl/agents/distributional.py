@@ -332,13 +332,17 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         obs, actions = batch.obs.transpose(1, 2), batch.actions.transpose(1, 2)
         taus = self._taus
         with torch.no_grad():
-            next_obs = batch.next_obs.transpose(1, 2)
-            a_next = self._policy(self.target_actor, next_obs)
-            z_next, logits_next = self._dist(self.target_critic, next_obs, a_next, a_next)
             rewards = self._learners(batch.rewards.transpose(1, 2)).unsqueeze(-1)  # [S, L, B, 1]
-            not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
-            target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
-            q_next = None if logits_next is None else atom_probs(logits_next)
+            if spec.bootstrap:
+                next_obs = batch.next_obs.transpose(1, 2)
+                a_next = self._policy(self.target_actor, next_obs)
+                z_next, logits_next = self._dist(self.target_critic, next_obs, a_next, a_next)
+                not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
+                target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
+                q_next = None if logits_next is None else atom_probs(logits_next)
+            else:  # one-shot: the target distribution is the reward, one atom of mass 1
+                target = rewards
+                q_next = None if spec.distribution == "quantile" else torch.ones_like(rewards)
 
         def critic_objective(critic):
             z, logits = self._dist(critic, obs, actions, actions)

@@ -79,6 +79,9 @@ class LearnerSpec:
     cpt_outcome: str = "episode"
     #: actors: penalise |pre-tanh output| beyond this (None: off), see TrainConfig
     preact_limit: float | None = None
+    #: False for a one-shot env (every transition terminates its episode): critic targets are
+    #: the rewards alone and the target networks are not evaluated (their Polyak steps go on)
+    bootstrap: bool = True
     #: run each update as one torch.compile'd graph (see CPTMADDPG.update)
     compile: bool = False
     #: where the first compile fails: False, stop with a one-line error; True, say so in one
@@ -265,13 +268,16 @@ class CPTMADDPG:
     @torch.no_grad()
     def _next_values(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Rewards ``[S, N, B]``, not-terminated ``[S, 1, B]`` and ``Q'_i(x', mu'(o'))``
-        ``[S, N, B]`` from the target networks."""
+        ``[S, N, B]`` from the target networks (zeros without ``spec.bootstrap``: every row
+        terminated, so a target multiplies them by 0 and they are not computed)."""
+        rewards = batch.rewards.transpose(1, 2)
+        not_done = (~batch.terminated).to(rewards.dtype).unsqueeze(1)
+        if not self.spec.bootstrap:
+            return rewards, not_done, torch.zeros_like(rewards)
         a_next = self._policy(self.target_actor, batch.next_obs.transpose(1, 2)).transpose(1, 2)
         a_next = self._joint(a_next, self.act_index)
         x_next = self._joint(batch.next_obs, self.obs_index)
         q_next = self._critic_values(self.target_critic, x_next, a_next)
-        rewards = batch.rewards.transpose(1, 2)
-        not_done = (~batch.terminated).to(rewards.dtype).unsqueeze(1)
         return rewards, not_done, q_next
 
     def current_params(self):

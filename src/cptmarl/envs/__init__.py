@@ -12,7 +12,7 @@ from typing import Any
 import torch
 
 from cptmarl.envs.auction import AuctionConfig
-from cptmarl.envs.base import MultiAgentEnv, check_actions, endowment
+from cptmarl.envs.base import MultiAgentEnv, check_actions, endowment, is_one_shot
 from cptmarl.envs.casino import CasinoConfig
 from cptmarl.envs.lottery import LotteryConfig
 from cptmarl.errors import UserError
@@ -111,6 +111,7 @@ __all__ = [
     "MultiAgentEnv",
     "check_actions",
     "endowment",
+    "is_one_shot",
     "env_config_class",
     "env_options",
     "make_env",

@@ -102,6 +102,7 @@ class FirstPriceAuctionEnv:
     """Batched first-price auction; implements :class:`cptmarl.envs.base.MultiAgentEnv`."""
 
     max_steps = 1
+    one_shot = True  # every step is a whole auction: it terminates its episode
 
     def __init__(
         self,

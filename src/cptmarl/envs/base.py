@@ -25,6 +25,13 @@ agent (after ``reset`` and after each same-step auto-reset inside ``step``, the 
 A learner that values an action at step ``t`` by the CPT value of the episode's outcome,
 ``CPT(G_t + Z)``, takes ``G_t`` = endowment + rewards so far in the episode. Envs without the
 method have endowment 0; :func:`endowment` reads it either way.
+
+Optional: **one-shot**. An env each of whose steps ends its episode with ``terminated`` True
+(the auction, the lottery) says so with a class attribute ``one_shot = True``. A learner's
+critic targets are then the rewards alone (the next state's value would be multiplied by 0), so
+the target networks are not evaluated. Envs without the attribute are not one-shot
+(:func:`is_one_shot`); training stops with a one-line error if an env that declares it returns
+``terminated`` False.
 """
 
 from __future__ import annotations
@@ -74,6 +81,11 @@ def check_actions(env: MultiAgentEnv, actions: Obs) -> None:
                 f"action of agent {env.agent_names[i]!r} has shape {tuple(a.shape)}, "
                 f"expected ({env.num_envs}, {dim})"
             )
+
+
+def is_one_shot(env: MultiAgentEnv) -> bool:
+    """Whether every step of ``env`` ends its episode (``one_shot = True``; False if absent)."""
+    return getattr(env, "one_shot", False) is True
 
 
 def endowment(env: MultiAgentEnv) -> torch.Tensor:

@@ -196,6 +196,7 @@ class LotteryEnv:
     """Batched risky-choice env; implements :class:`cptmarl.envs.base.MultiAgentEnv`."""
 
     max_steps = 1
+    one_shot = True  # every step is a whole choice: it terminates its episode
 
     def __init__(
         self,

@@ -28,6 +28,7 @@ from cptmarl.agents.distributional import DistributionalCPTMADDPG
 from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec
 from cptmarl.agents.replay import ReplayBuffer
 from cptmarl.agents.risk import build_profiles
+from cptmarl.envs.base import is_one_shot
 from cptmarl.errors import TrainingError, UserError
 from cptmarl.training.agent_profiles import describe, parse_agents, parse_visibility
 from cptmarl.training.allocator import keep_freed_memory
@@ -120,6 +121,7 @@ def build(config: TrainConfig) -> Setup:
         mixture_loss=config.mixture_loss,
         cpt_outcome=config.cpt_outcome,
         preact_limit=config.preact_limit,
+        bootstrap=not is_one_shot(env),
         compile=compiles(config),
         compile_fallback=config.compile == "auto",
     )
@@ -304,6 +306,11 @@ class Trainer:
             step = envs.step(actions)
             next_obs, final_obs, rewards = step.obs, step.final_obs, step.rewards
             terminated = step.terminated  # [S, E]
+            if not learner.spec.bootstrap and not bool(terminated.all()):
+                raise TrainingError(
+                    f"env {cfg.env!r} declares one_shot = True but a step returned terminated "
+                    "False; a one-shot env must end every episode in one step (or drop one_shot)"
+                )
             ended = terminated | step.truncated
             gain = disc_return.clone() if endowment is None else disc_return + endowment
             gain_discount = discount.squeeze(-1).clone()
