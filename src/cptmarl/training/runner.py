@@ -439,8 +439,8 @@ class Trainer:
             row["updates_per_s"] = n_updates / max(update_s, 1e-9) if n_updates else 0.0
             row["wall_s"] = rollout_s + update_s
             # CPU seconds of this process's threads over the same span: on a VM they leave out
-            # what the host took (steal), so they compare runs where wall_s cannot; they leave
-            # out helper processes too (the compiler's workers in a first compiled iteration)
+            # what the host took (steal), so they compare the runs' own work; they leave out the
+            # host's side of page faults and helper processes (a first compile's workers) too
             row["cpu_s"] = cpu_s
             rows.append(row)
         for row in rows:
