@@ -62,8 +62,8 @@ def record_matmuls(fn: Callable[[], Any]) -> tuple[list[MatmulCall], int]:
     return rec.calls, rec.ops
 
 
-def replay_seconds(calls: list[MatmulCall], repeats: int = 200, rounds: int = 5) -> float:
-    """Seconds one pass over ``calls`` takes on random inputs of the same layout (best round)."""
+def replay_pass(calls: list[MatmulCall]) -> Callable[[], None]:
+    """One pass over ``calls`` on random inputs of the same layout (allocated once, here)."""
     g = torch.Generator().manual_seed(0)
     prepared = []
     for c in calls:
@@ -79,7 +79,30 @@ def replay_seconds(calls: list[MatmulCall], repeats: int = 200, rounds: int = 5)
         for op, args, kwargs in prepared:
             op(*args, **kwargs)
 
-    return best_of(one_pass, repeats, rounds)
+    return one_pass
+
+
+def replay_seconds(calls: list[MatmulCall], repeats: int = 200, rounds: int = 5) -> float:
+    """Seconds one pass over ``calls`` takes on random inputs of the same layout (best round)."""
+    return best_of(replay_pass(calls), repeats, rounds)
+
+
+def interleaved_best_of(fns: list[Callable[[], Any]], repeats: int, rounds: int = 5) -> list[float]:
+    """:func:`best_of` for several functions at once, their rounds taken in turn (round 1 of
+    each, then round 2 of each, ...), so that every function is timed across the same stretch
+    of the machine's time: on a host whose speed drifts, one timed after another would compare
+    a fast minute with a slow one."""
+    for fn in fns:
+        for _ in range(10):
+            fn()
+    best = [float("inf")] * len(fns)
+    for _ in range(rounds):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                fn()
+            best[i] = min(best[i], (time.perf_counter() - t0) / repeats)
+    return best
 
 
 def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:

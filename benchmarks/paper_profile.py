@@ -7,7 +7,10 @@ the profile's seeds), one real update is recorded after one iteration of rollout
 GEMMs (forward and backward) are replayed alone on one torch thread
 (``benchmarks/gemm_replay.py``). A run's floor is that time x updates per iteration x
 iterations: no rollout, no Python, no optimiser, nothing but the matrix products the authors'
-budgets ask for. The profile's floor on the machine's cores is the sum over runs divided by the
+budgets ask for. Runs whose updates run the same GEMMs share one replay, and the replays'
+timing rounds are taken in turn across the whole measurement: timed one after another, as
+before 2026-12-21, identical GEMMs came out up to 36% apart on this VM, whose speed drifts by
+the minute. The profile's floor on the machine's cores is the sum over runs divided by the
 core count (each run on one thread, every core busy all the time). ``--measured DIR ...`` adds
 the train time each run took in the first of those reproductions that recorded one
 (``wall_s`` in ``runs/<preset>/metrics.csv``: rollouts and updates, no start-up or
@@ -61,7 +64,12 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import record_matmuls, replay_seconds  # noqa: E402
+from gemm_replay import (  # noqa: E402
+    interleaved_best_of,
+    record_matmuls,
+    replay_pass,
+    replay_seconds,
+)
 from machine import cpu_model  # noqa: E402
 
 from cptmarl.reproduction.profiles import EXPERIMENTS  # noqa: E402
@@ -78,8 +86,8 @@ TARGET_MIN = 30.0
 TARGET_RATIO = 1.3
 
 
-def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
-    """(matmul seconds per update, GFLOP per update, updates in the run, seeds, iterations)."""
+def record_update(preset: str) -> tuple[list, float, int, int, int]:
+    """(one update's GEMMs, GFLOP per update, updates in the run, seeds, iterations)."""
     seeds = seeds_for(preset)
     mapping = run_mapping(preset, "paper", seeds)
     iterations, per_iteration = mapping["iterations"], mapping.get("updates_per_iteration", 100)
@@ -90,9 +98,36 @@ def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, i
     batch = trainer.buffer.sample(trainer.config.batch_size, trainer.replay_gens)
     learner = trainer.setup.learner
     calls, _ = record_matmuls(lambda: learner.update(batch))
-    seconds = replay_seconds(calls, repeats=repeats, rounds=3)
     gflop = sum(c.flops for c in calls) / 1e9
-    return seconds, gflop, iterations * per_iteration, seeds, iterations
+    return calls, gflop, iterations * per_iteration, seeds, iterations
+
+
+def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
+    """(matmul seconds per update, GFLOP per update, updates in the run, seeds, iterations)."""
+    calls, *sizes = record_update(preset)
+    return replay_seconds(calls, repeats=repeats, rounds=3), *sizes
+
+
+def gemm_signature(calls: list) -> tuple:
+    """What a replay of ``calls`` depends on: runs with equal signatures share one floor."""
+    return tuple((c.op, c.inputs, tuple(sorted(c.kwargs.items()))) for c in calls)
+
+
+def floors_alone(presets: list[str], repeats: int, rounds: int = 6) -> list[tuple]:
+    """``update_floor_s`` of every preset on this process's one thread, timed together: one
+    replay per distinct set of GEMMs (presets that run the same GEMMs get the same floor), the
+    replays' rounds taken in turn across the whole measurement (``interleaved_best_of``), so
+    that a host whose speed drifts by the minute moves every floor alike."""
+    recorded = [record_update(p) for p in presets]
+    groups: dict[tuple, int] = {}
+    passes = []
+    for calls, *_ in recorded:
+        sig = gemm_signature(calls)
+        if sig not in groups:
+            groups[sig] = len(passes)
+            passes.append(replay_pass(calls))
+    best = interleaved_best_of(passes, max(1, repeats // 2), rounds)
+    return [(best[groups[gemm_signature(calls)]], *sizes) for calls, *sizes in recorded]
 
 
 def _one_thread() -> None:
@@ -209,7 +244,7 @@ def time_split(run_dir: Path) -> TimeSplit | None:
 
 def measure_floors(presets: list[str], repeats: int, jobs: int) -> dict[str, dict]:
     """Per preset: its sizes and its floor alone and (``jobs`` > 1) with every core busy."""
-    alone = [update_floor_s(p, repeats) for p in presets]
+    alone = floors_alone(presets, repeats)
     busy = floors_busy(presets, repeats, jobs) if jobs > 1 else None
     floors = {}
     for i, preset in enumerate(presets):
@@ -427,7 +462,8 @@ def main() -> None:
         "Per run of the paper profile: one update's GEMMs (forward and backward, all agents and "
         "seeds stacked) replayed alone, times the run's updates. Nothing else an update or a "
         "rollout does is counted, so no implementation of these budgets can be faster. "
-        "Floor: one replay at a time, the other cores idle"
+        "Floor: one replay at a time, the other cores idle (one replay per distinct set of "
+        "GEMMs, the replays timed in turn, round by round, across the whole measurement)"
         + (
             f"; busy floor: {jobs} replays at once, one process each, as the "
             "reproduction trains its runs."

@@ -75,3 +75,32 @@ def test_paper_profile_floors_file_must_hold_every_preset(tmp_path):
     assert done.returncode != 0
     assert done.stderr.strip().splitlines()[-1].startswith(f"--floors {floors}: no floor for ")
     assert "Traceback" not in done.stderr
+
+
+def test_interleaved_best_of_takes_the_rounds_in_turn():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from gemm_replay import interleaved_best_of
+    finally:
+        sys.path.pop(0)
+    order = []
+    best = interleaved_best_of([lambda: order.append("a"), lambda: order.append("b")], 2, 3)
+    assert len(best) == 2 and all(0.0 <= b < 1.0 for b in best)
+    # after 10 warm-up calls each: a a b b, three times
+    assert order[20:] == ["a", "a", "b", "b"] * 3
+
+
+def test_gemm_signature_groups_runs_with_the_same_matmuls():
+    pp = _paper_profile()
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        from gemm_replay import record_matmuls
+    finally:
+        sys.path.pop(0)
+    x, y = torch.randn(3, 4), torch.randn(3, 5)
+    w = torch.randn(4, 6)
+    first, _ = record_matmuls(lambda: x @ w)
+    again, _ = record_matmuls(lambda: torch.randn(3, 4) @ torch.randn(4, 6))
+    other, _ = record_matmuls(lambda: y @ torch.randn(5, 6))
+    assert pp.gemm_signature(first) == pp.gemm_signature(again)
+    assert pp.gemm_signature(first) != pp.gemm_signature(other)
