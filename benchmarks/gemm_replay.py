@@ -108,12 +108,4 @@ def interleaved_best_of(fns: list[Callable[[], Any]], repeats: int, rounds: int 
 def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:
     """Best mean seconds per call over ``rounds`` rounds of ``repeats`` calls (after a warm-up):
     the least disturbed estimate, used on both sides of a ratio."""
-    for _ in range(10):
-        fn()
-    best = float("inf")
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / repeats)
-    return best
+    return interleaved_best_of([fn], repeats, rounds)[0]
