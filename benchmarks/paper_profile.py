@@ -8,10 +8,10 @@ GEMMs (forward and backward) are replayed alone on one torch thread
 (``benchmarks/gemm_replay.py``). A run's floor is that time x updates per iteration x
 iterations: no rollout, no Python, no optimiser, nothing but the matrix products the authors'
 budgets ask for. Runs whose updates run the same GEMMs share one replay, and the replays'
-timing rounds are taken in turn across the whole measurement: timed one after another, as
-before 2026-12-21, identical GEMMs came out up to 36% apart on this VM, whose speed drifts by
-the minute. The profile's floor on the machine's cores is the sum over runs divided by the
-core count (each run on one thread, every core busy all the time). ``--measured DIR ...`` adds
+timing rounds are taken in turn across the whole measurement: timed one after another,
+identical GEMMs came out up to 36% apart on a VM whose speed drifts by the minute. The
+profile's floor on the machine's cores is the sum over runs divided by the core count (each
+run on one thread, every core busy all the time). ``--measured DIR ...`` adds
 the train time each run took in the first of those reproductions that recorded one
 (``wall_s`` in ``runs/<preset>/metrics.csv``: rollouts and updates, no start-up or
 evaluation), and, where the runs recorded it, their CPU time (``cpu_s``), which on a VM leaves
@@ -119,15 +119,15 @@ def floors_alone(presets: list[str], repeats: int, rounds: int = 6) -> list[tupl
     replays' rounds taken in turn across the whole measurement (``interleaved_best_of``), so
     that a host whose speed drifts by the minute moves every floor alike."""
     recorded = [record_update(p) for p in presets]
-    groups: dict[tuple, int] = {}
-    passes = []
+    groups: dict[tuple, int] = {}  # signature -> index of its replay
+    passes, group_of = [], []
     for calls, *_ in recorded:
-        sig = gemm_signature(calls)
-        if sig not in groups:
-            groups[sig] = len(passes)
+        group = groups.setdefault(gemm_signature(calls), len(passes))
+        if group == len(passes):
             passes.append(replay_pass(calls))
+        group_of.append(group)
     best = interleaved_best_of(passes, max(1, repeats // 2), rounds)
-    return [(best[groups[gemm_signature(calls)]], *sizes) for calls, *sizes in recorded]
+    return [(best[g], *sizes) for g, (_, *sizes) in zip(group_of, recorded, strict=True)]
 
 
 def _one_thread() -> None:

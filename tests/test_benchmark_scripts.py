@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import os
 import subprocess
 import sys
@@ -26,13 +27,17 @@ def test_gpu_script_without_a_gpu_writes_not_measured(tmp_path):
     assert "s per iteration" not in text  # no timing is claimed
 
 
-def _paper_profile():
+def _benchmark(name: str):
+    """The module ``benchmarks/<name>.py`` (the folder is on sys.path only while importing)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     try:
-        import paper_profile
+        return importlib.import_module(name)
     finally:
         sys.path.remove(str(ROOT / "benchmarks"))
-    return paper_profile
+
+
+def _paper_profile():
+    return _benchmark("paper_profile")
 
 
 def test_time_split_of_a_runs_metrics(tmp_path):
@@ -78,12 +83,8 @@ def test_paper_profile_floors_file_must_hold_every_preset(tmp_path):
 
 
 def test_interleaved_best_of_takes_the_rounds_in_turn():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from gemm_replay import interleaved_best_of
-    finally:
-        sys.path.pop(0)
     order = []
+    interleaved_best_of = _benchmark("gemm_replay").interleaved_best_of
     best = interleaved_best_of([lambda: order.append("a"), lambda: order.append("b")], 2, 3)
     assert len(best) == 2 and all(0.0 <= b < 1.0 for b in best)
     # after 10 warm-up calls each: a a b b, three times
@@ -91,12 +92,7 @@ def test_interleaved_best_of_takes_the_rounds_in_turn():
 
 
 def test_gemm_signature_groups_runs_with_the_same_matmuls():
-    pp = _paper_profile()
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from gemm_replay import record_matmuls
-    finally:
-        sys.path.pop(0)
+    pp, record_matmuls = _paper_profile(), _benchmark("gemm_replay").record_matmuls
     x, y = torch.randn(3, 4), torch.randn(3, 5)
     w = torch.randn(4, 6)
     first, _ = record_matmuls(lambda: x @ w)
