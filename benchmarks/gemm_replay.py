@@ -9,9 +9,11 @@ them. The ratio of the code's time to that is how far it is from its matmul limi
 
 from __future__ import annotations
 
+import queue
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from multiprocessing import get_context
 from typing import Any
 
 import torch
@@ -34,6 +36,16 @@ class MatmulCall:
         x, w = shapes[-2], shapes[-1]  # the two factors are the last two tensor arguments
         batch = x[0] if len(x) == 3 else 1
         return 2 * batch * x[-2] * x[-1] * w[-1]
+
+    def __reduce__(self):
+        # aten overloads do not pickle; their names do (for replays in other processes)
+        name = self.op.overloadpacket.__name__, self.op._overloadname
+        return _call_from_names, (name, self.inputs, self.kwargs)
+
+
+def _call_from_names(name: tuple[str, str], inputs: tuple, kwargs: dict) -> MatmulCall:
+    packet, overload = name
+    return MatmulCall(getattr(getattr(_aten, packet), overload), inputs, kwargs)
 
 
 class _Recorder(TorchDispatchMode):
@@ -109,3 +121,69 @@ def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:
     """Best mean seconds per call over ``rounds`` rounds of ``repeats`` calls (after a warm-up):
     the least disturbed estimate, used on both sides of a ratio."""
     return interleaved_best_of([fn], repeats, rounds)[0]
+
+
+def _replay_in_turn(call_sets, repeats, rounds, offset, start, results) -> None:
+    """A worker of :func:`concurrent_best_of`: after the others are ready, ``rounds`` rounds
+    over every set, beginning at set ``offset``; puts ``(t0, t1, set, seconds per pass)``
+    samples on ``results``."""
+    torch.set_num_threads(1)
+    passes = [replay_pass(calls) for calls in call_sets]
+    for fn in passes:
+        for _ in range(10):
+            fn()
+    start.wait()
+    samples, n = [], len(passes)
+    for _ in range(rounds):
+        for k in range(n):
+            g = (offset + k) % n
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                passes[g]()
+            t1 = time.perf_counter()
+            samples.append((t0, t1, g, (t1 - t0) / repeats))
+    results.put(samples)
+
+
+def concurrent_best_of(
+    call_sets: list[list[MatmulCall]], repeats: int, rounds: int, jobs: int
+) -> list[float]:
+    """Seconds per pass of each set of GEMMs while ``jobs`` processes (one thread each) replay
+    at once: every process takes all sets in turn (as :func:`interleaved_best_of`), process
+    ``j`` beginning at set ``j * n / jobs`` so that different sets run side by side, as
+    different runs train side by side. Per set, the best round among those that began and
+    ended while every process was still replaying (monotonic clocks are shared by processes),
+    so no set is timed on a machine that had a core to spare."""
+    ctx = get_context("spawn")
+    start, results = ctx.Barrier(jobs), ctx.Queue()
+    n = len(call_sets)
+    workers = [
+        ctx.Process(
+            target=_replay_in_turn,
+            args=(call_sets, repeats, rounds, j * n // jobs, start, results),
+        )
+        for j in range(jobs)
+    ]
+    for w in workers:
+        w.start()
+    per_worker = []
+    while len(per_worker) < jobs:
+        try:
+            per_worker.append(results.get(timeout=5.0))
+        except queue.Empty:
+            failed = [w.exitcode for w in workers if w.exitcode not in (None, 0)]
+            if failed:
+                raise RuntimeError(f"a replay process exited with code {failed[0]}") from None
+    for w in workers:
+        w.join()
+    begin = max(s[0][0] for s in per_worker)
+    end = min(s[-1][1] for s in per_worker)
+    best = [float("inf")] * n
+    for samples in per_worker:
+        for t0, t1, g, seconds in samples:
+            if begin <= t0 and t1 <= end:
+                best[g] = min(best[g], seconds)
+    missing = [g for g in range(n) if best[g] == float("inf")]
+    if missing:
+        raise RuntimeError(f"sets {missing} had no round while every process replayed; add rounds")
+    return best

@@ -18,9 +18,10 @@ evaluation), and, where the runs recorded it, their CPU time (``cpu_s``), which 
 out what the host took from the guest (steal; ``wall_s`` counts it).
 
 The floor is measured twice: with one core busy (one replay at a time, the rest of the machine
-idle) and with every core busy (``--jobs`` replays at once, each run in its own process, as
-``cptmarl reproduce --jobs 2`` trains them). Where cores share caches, memory bandwidth or a
-host, the second is the least time the runs can take when they are trained side by side.
+idle) and with every core busy (``--jobs`` processes replaying the same sets in turn at once,
+one thread each, as ``cptmarl reproduce --jobs 2`` trains its runs). Where cores share
+caches, memory bandwidth or a host, the second is the least time the runs can take when they
+are trained side by side.
 
 Writes benchmarks/results/paper_profile.md, and the floors it measured to
 benchmarks/results/paper_profile.json. Targets: issue 9, the paper profile in <= 30 minutes on 2
@@ -56,15 +57,13 @@ import platform
 import statistics
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
-from functools import partial
-from multiprocessing import get_context
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gemm_replay import (  # noqa: E402
+    concurrent_best_of,
     interleaved_best_of,
     record_matmuls,
     replay_pass,
@@ -113,33 +112,31 @@ def gemm_signature(calls: list) -> tuple:
     return tuple((c.op, c.inputs, tuple(sorted(c.kwargs.items()))) for c in calls)
 
 
-def floors_alone(presets: list[str], repeats: int, rounds: int = 6) -> list[tuple]:
-    """``update_floor_s`` of every preset on this process's one thread, timed together: one
-    replay per distinct set of GEMMs (presets that run the same GEMMs get the same floor), the
-    replays' rounds taken in turn across the whole measurement (``interleaved_best_of``), so
-    that a host whose speed drifts by the minute moves every floor alike."""
+def update_floors(presets: list[str], repeats: int, jobs: int, rounds: int = 6) -> list[tuple]:
+    """Per preset: (matmul seconds per update alone, the same with ``jobs`` cores busy or None,
+    GFLOP per update, updates, seeds, iterations).
+
+    One replay per distinct set of GEMMs (presets that run the same GEMMs get the same floor).
+    Alone: this process's one thread, the replays' rounds taken in turn across the whole
+    measurement (``interleaved_best_of``), so that a host whose speed drifts by the minute moves
+    every floor alike. Busy (``jobs`` > 1): ``jobs`` processes replaying the same sets in turn
+    at once (``concurrent_best_of``), as ``cptmarl reproduce --jobs`` trains its runs.
+    """
     recorded = [record_update(p) for p in presets]
-    groups: dict[tuple, int] = {}  # signature -> index of its replay
-    passes, group_of = [], []
+    groups: dict[tuple, int] = {}  # signature -> index of its call set
+    call_sets, group_of = [], []
     for calls, *_ in recorded:
-        group = groups.setdefault(gemm_signature(calls), len(passes))
-        if group == len(passes):
-            passes.append(replay_pass(calls))
+        group = groups.setdefault(gemm_signature(calls), len(call_sets))
+        if group == len(call_sets):
+            call_sets.append(calls)
         group_of.append(group)
-    best = interleaved_best_of(passes, max(1, repeats // 2), rounds)
-    return [(best[g], *sizes) for g, (_, *sizes) in zip(group_of, recorded, strict=True)]
-
-
-def _one_thread() -> None:
-    torch.set_num_threads(1)
-
-
-def floors_busy(presets: list[str], repeats: int, jobs: int) -> list[tuple]:
-    """``update_floor_s`` of every preset, ``jobs`` of them measured at once (one process
-    each, in the profile's order), so that every core replays GEMMs while one is timed."""
-    ctx = get_context("spawn")
-    with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_one_thread) as pool:
-        return list(pool.map(partial(update_floor_s, repeats=repeats), presets))
+    repeats = max(1, repeats // 2)
+    alone = interleaved_best_of([replay_pass(c) for c in call_sets], repeats, rounds)
+    busy = concurrent_best_of(call_sets, repeats, rounds, jobs) if jobs > 1 else None
+    return [
+        (alone[g], busy[g] if busy else None, *sizes)
+        for g, (_, *sizes) in zip(group_of, recorded, strict=True)
+    ]
 
 
 def slice_rows(presets: list[str], iterations: int, repeats: int) -> list[str]:
@@ -244,21 +241,19 @@ def time_split(run_dir: Path) -> TimeSplit | None:
 
 def measure_floors(presets: list[str], repeats: int, jobs: int) -> dict[str, dict]:
     """Per preset: its sizes and its floor alone and (``jobs`` > 1) with every core busy."""
-    alone = floors_alone(presets, repeats)
-    busy = floors_busy(presets, repeats, jobs) if jobs > 1 else None
-    floors = {}
-    for i, preset in enumerate(presets):
-        per_update, gflop, updates, seeds, iterations = alone[i]
-        floors[preset] = {
+    measured = {}
+    for preset, row in zip(presets, update_floors(presets, repeats, jobs), strict=True):
+        per_update, busy_per_update, gflop, updates, seeds, iterations = row
+        measured[preset] = {
             "seeds": seeds,
             "iterations": iterations,
             "updates": updates,
             "gflop_per_update": round(gflop, 4),
             "matmuls_per_update_ms": round(per_update * 1e3, 3),
             "floor_s": round(per_update * updates, 2),
-            "busy_floor_s": round(busy[i][0] * updates, 2) if busy else None,
+            "busy_floor_s": round(busy_per_update * updates, 2) if jobs > 1 else None,
         }
-    return floors
+    return measured
 
 
 def load_floors(path: Path, presets: list[str]) -> tuple[dict[str, dict], dict]:
@@ -465,8 +460,9 @@ def main() -> None:
         "Floor: one replay at a time, the other cores idle (one replay per distinct set of "
         "GEMMs, the replays timed in turn, round by round, across the whole measurement)"
         + (
-            f"; busy floor: {jobs} replays at once, one process each, as the "
-            "reproduction trains its runs."
+            f"; busy floor: {jobs} processes replaying at once, one thread each, as the "
+            "reproduction trains its runs (each takes every set in turn, the processes starting "
+            "at different sets; a round counts only if every process replayed throughout it)."
             if busy
             else "."
         ),

@@ -100,3 +100,22 @@ def test_gemm_signature_groups_runs_with_the_same_matmuls():
     other, _ = record_matmuls(lambda: y @ torch.randn(5, 6))
     assert pp.gemm_signature(first) == pp.gemm_signature(again)
     assert pp.gemm_signature(first) != pp.gemm_signature(other)
+
+
+def test_matmul_calls_pickle_for_replays_in_other_processes():
+    import pickle
+
+    record_matmuls = _benchmark("gemm_replay").record_matmuls
+    calls, _ = record_matmuls(
+        lambda: torch.addmm(torch.randn(5), torch.randn(3, 4), torch.randn(4, 5))
+    )
+    again = pickle.loads(pickle.dumps(calls))
+    assert again == calls and again[0].op is torch.ops.aten.addmm.default
+
+
+def test_concurrent_best_of_times_every_set_while_both_processes_replay():
+    gemm_replay = _benchmark("gemm_replay")
+    small, _ = gemm_replay.record_matmuls(lambda: torch.randn(8, 8) @ torch.randn(8, 8))
+    large, _ = gemm_replay.record_matmuls(lambda: torch.randn(96, 96) @ torch.randn(96, 96))
+    best = gemm_replay.concurrent_best_of([small, large], repeats=300, rounds=6, jobs=2)
+    assert len(best) == 2 and 0.0 < best[0] < best[1] < 1.0
