@@ -123,67 +123,111 @@ def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:
     return interleaved_best_of([fn], repeats, rounds)[0]
 
 
-def _replay_in_turn(call_sets, repeats, rounds, offset, start, results) -> None:
-    """A worker of :func:`concurrent_best_of`: after the others are ready, ``rounds`` rounds
-    over every set, beginning at set ``offset``; puts ``(t0, t1, set, seconds per pass)``
-    samples on ``results``."""
+def _timed_round(passes, repeats, offset) -> list[tuple[float, float, int, float]]:
+    """One pass of every replay in turn, beginning at ``offset``: ``(t0, t1, index, seconds
+    per pass)`` per replay."""
+    samples, n = [], len(passes)
+    for k in range(n):
+        g = (offset + k) % n
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            passes[g]()
+        t1 = time.perf_counter()
+        samples.append((t0, t1, g, (t1 - t0) / repeats))
+    return samples
+
+
+def _replay_worker(call_sets, repeats, offset, commands, results, start, finished) -> None:
+    """A process of :func:`alone_and_busy_best_of`. Per ``"alone"`` command, one timed round;
+    per ``"busy"`` command, one timed round beginning at set ``offset`` once every process is
+    ready, then more passes (timed too) until every process has finished its round, so that
+    no process's round runs beside an idle core."""
     torch.set_num_threads(1)
     passes = [replay_pass(calls) for calls in call_sets]
     for fn in passes:
         for _ in range(10):
             fn()
-    start.wait()
-    samples, n = [], len(passes)
-    for _ in range(rounds):
-        for k in range(n):
-            g = (offset + k) % n
-            t0 = time.perf_counter()
-            for _ in range(repeats):
-                passes[g]()
-            t1 = time.perf_counter()
-            samples.append((t0, t1, g, (t1 - t0) / repeats))
-    results.put(samples)
+    results.put(None)  # ready
+    while (command := commands.get()) != "stop":
+        if command == "alone":
+            results.put(_timed_round(passes, repeats, 0))
+            continue
+        start.wait()
+        samples = _timed_round(passes, repeats, offset)
+        with finished.get_lock():
+            finished.value += 1
+        k = offset
+        while finished.value < start.parties:
+            samples += _timed_round(passes[k : k + 1], repeats, 0)
+            k = (k + 1) % len(passes)
+        results.put(samples)
 
 
-def concurrent_best_of(
+def alone_and_busy_best_of(
     call_sets: list[list[MatmulCall]], repeats: int, rounds: int, jobs: int
-) -> list[float]:
-    """Seconds per pass of each set of GEMMs while ``jobs`` processes (one thread each) replay
-    at once: every process takes all sets in turn (as :func:`interleaved_best_of`), process
-    ``j`` beginning at set ``j * n / jobs`` so that different sets run side by side, as
-    different runs train side by side. Per set, the best round among those that began and
-    ended while every process was still replaying (monotonic clocks are shared by processes),
-    so no set is timed on a machine that had a core to spare."""
+) -> tuple[list[float], list[float] | None]:
+    """Seconds per pass of each set of GEMMs (one thread), alone and with ``jobs`` processes
+    replaying at once; the second is None for ``jobs`` = 1.
+
+    The two are taken in turn, round by round, so that a host whose speed drifts moves both
+    alike: a round alone (one process replays every set in turn, the others wait idle), then a
+    busy round (every process replays every set in turn at once, process ``j`` beginning at set
+    ``j * n / jobs`` so that different sets run side by side, as different runs train side by
+    side). Per set, the best round; a busy one counts only if it began after every process had
+    begun and ended before the first had stopped (monotonic clocks are shared by processes).
+    """
     ctx = get_context("spawn")
-    start, results = ctx.Barrier(jobs), ctx.Queue()
     n = len(call_sets)
+    start, finished, results = ctx.Barrier(jobs), ctx.Value("i", 0), ctx.Queue()
+    commands = [ctx.Queue() for _ in range(jobs)]
     workers = [
         ctx.Process(
-            target=_replay_in_turn,
-            args=(call_sets, repeats, rounds, j * n // jobs, start, results),
+            target=_replay_worker,
+            args=(call_sets, repeats, j * n // jobs, commands[j], results, start, finished),
         )
         for j in range(jobs)
     ]
     for w in workers:
         w.start()
-    per_worker = []
-    while len(per_worker) < jobs:
-        try:
-            per_worker.append(results.get(timeout=5.0))
-        except queue.Empty:
-            failed = [w.exitcode for w in workers if w.exitcode not in (None, 0)]
-            if failed:
-                raise RuntimeError(f"a replay process exited with code {failed[0]}") from None
-    for w in workers:
-        w.join()
-    begin = max(s[0][0] for s in per_worker)
-    end = min(s[-1][1] for s in per_worker)
-    best = [float("inf")] * n
-    for samples in per_worker:
-        for t0, t1, g, seconds in samples:
-            if begin <= t0 and t1 <= end:
-                best[g] = min(best[g], seconds)
-    missing = [g for g in range(n) if best[g] == float("inf")]
+
+    def gather(count: int) -> list:
+        got = []
+        while len(got) < count:
+            try:
+                got.append(results.get(timeout=5.0))
+            except queue.Empty:
+                failed = [w.exitcode for w in workers if w.exitcode not in (None, 0)]
+                if failed:
+                    raise RuntimeError(f"a replay process exited with code {failed[0]}") from None
+        return got
+
+    alone, busy = [float("inf")] * n, [float("inf")] * n
+    try:
+        gather(jobs)  # every process has prepared its replays
+        for _ in range(rounds):
+            commands[0].put("alone")
+            for _, _, g, seconds in gather(1)[0]:
+                alone[g] = min(alone[g], seconds)
+            if jobs == 1:
+                continue
+            finished.value = 0
+            for c in commands:
+                c.put("busy")
+            per_worker = gather(jobs)
+            begin = max(s[0][0] for s in per_worker)
+            end = min(s[-1][1] for s in per_worker)
+            for samples in per_worker:
+                for t0, t1, g, seconds in samples:
+                    if begin <= t0 and t1 <= end:
+                        busy[g] = min(busy[g], seconds)
+    finally:
+        for c in commands:
+            c.put("stop")
+        for w in workers:
+            w.join()
+    if jobs == 1:
+        return alone, None
+    missing = [g for g in range(n) if busy[g] == float("inf")]
     if missing:
-        raise RuntimeError(f"sets {missing} had no round while every process replayed; add rounds")
-    return best
+        raise RuntimeError(f"sets {missing} had no busy round inside the window; add rounds")
+    return alone, busy

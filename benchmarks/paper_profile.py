@@ -63,10 +63,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gemm_replay import (  # noqa: E402
-    concurrent_best_of,
-    interleaved_best_of,
+    alone_and_busy_best_of,
     record_matmuls,
-    replay_pass,
     replay_seconds,
 )
 from machine import cpu_model  # noqa: E402
@@ -116,11 +114,11 @@ def update_floors(presets: list[str], repeats: int, jobs: int, rounds: int = 6) 
     """Per preset: (matmul seconds per update alone, the same with ``jobs`` cores busy or None,
     GFLOP per update, updates, seeds, iterations).
 
-    One replay per distinct set of GEMMs (presets that run the same GEMMs get the same floor).
-    Alone: this process's one thread, the replays' rounds taken in turn across the whole
-    measurement (``interleaved_best_of``), so that a host whose speed drifts by the minute moves
-    every floor alike. Busy (``jobs`` > 1): ``jobs`` processes replaying the same sets in turn
-    at once (``concurrent_best_of``), as ``cptmarl reproduce --jobs`` trains its runs.
+    One replay per distinct set of GEMMs (presets that run the same GEMMs get the same floor),
+    timed by ``alone_and_busy_best_of``: rounds of every set in turn, across the whole
+    measurement, so that a host whose speed drifts by the minute moves every floor alike, a
+    round alone (one process) and a round busy (``jobs`` processes replaying at once, as
+    ``cptmarl reproduce --jobs`` trains its runs) taken in turn.
     """
     recorded = [record_update(p) for p in presets]
     groups: dict[tuple, int] = {}  # signature -> index of its call set
@@ -130,9 +128,7 @@ def update_floors(presets: list[str], repeats: int, jobs: int, rounds: int = 6) 
         if group == len(call_sets):
             call_sets.append(calls)
         group_of.append(group)
-    repeats = max(1, repeats // 2)
-    alone = interleaved_best_of([replay_pass(c) for c in call_sets], repeats, rounds)
-    busy = concurrent_best_of(call_sets, repeats, rounds, jobs) if jobs > 1 else None
+    alone, busy = alone_and_busy_best_of(call_sets, max(1, repeats // 2), rounds, jobs)
     return [
         (alone[g], busy[g] if busy else None, *sizes)
         for g, (_, *sizes) in zip(group_of, recorded, strict=True)

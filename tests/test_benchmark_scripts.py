@@ -113,9 +113,12 @@ def test_matmul_calls_pickle_for_replays_in_other_processes():
     assert again == calls and again[0].op is torch.ops.aten.addmm.default
 
 
-def test_concurrent_best_of_times_every_set_while_both_processes_replay():
+def test_alone_and_busy_best_of_times_every_set_both_ways():
     gemm_replay = _benchmark("gemm_replay")
     small, _ = gemm_replay.record_matmuls(lambda: torch.randn(8, 8) @ torch.randn(8, 8))
     large, _ = gemm_replay.record_matmuls(lambda: torch.randn(96, 96) @ torch.randn(96, 96))
-    best = gemm_replay.concurrent_best_of([small, large], repeats=300, rounds=6, jobs=2)
-    assert len(best) == 2 and 0.0 < best[0] < best[1] < 1.0
+    alone, busy = gemm_replay.alone_and_busy_best_of([small, large], 300, rounds=3, jobs=2)
+    for best in (alone, busy):
+        assert len(best) == 2 and 0.0 < best[0] < best[1] < 1.0
+    alone, busy = gemm_replay.alone_and_busy_best_of([small], 10, rounds=2, jobs=1)
+    assert busy is None and 0.0 < alone[0] < 1.0
