@@ -69,6 +69,7 @@ from gemm_replay import (  # noqa: E402
 )
 from machine import cpu_model  # noqa: E402
 
+from cptmarl.errors import UserError  # noqa: E402
 from cptmarl.reproduction.profiles import EXPERIMENTS  # noqa: E402
 from cptmarl.reproduction.reproduce import (  # noqa: E402
     is_theory,
@@ -235,6 +236,24 @@ def time_split(run_dir: Path) -> TimeSplit | None:
     )
 
 
+def beside_floor(run_dir: Path) -> tuple[float, float] | None:
+    """The run's floor in seconds, from the matmul seconds per update replayed just before
+    and just after it trained (``matmul_floor.json``, written by
+    ``benchmarks/profile_beside_floors.py``) times its updates (its ``config.yaml``): (the
+    lesser, the greater). None where either file is missing or cannot be read."""
+    try:
+        record = json.loads((run_dir / "matmul_floor.json").read_text(encoding="utf-8"))
+        times = record["matmuls_per_update_s"]
+        before, after = float(times["before"]), float(times["after"])
+        config = load_config(run_dir / "config.yaml")
+    except (OSError, ValueError, KeyError, TypeError, UserError):
+        return None
+    if not (before > 0 and after > 0):
+        return None
+    updates = config.iterations * config.updates_per_iteration
+    return min(before, after) * updates, max(before, after) * updates
+
+
 def measure_floors(presets: list[str], repeats: int, jobs: int) -> dict[str, dict]:
     """Per preset: its sizes and its floor alone and (``jobs`` > 1) with every core busy."""
     measured = {}
@@ -396,6 +415,17 @@ def main() -> None:
     floor_total, busy_total = 0.0, 0.0
     measured_total, floor_of_measured, busy_of_measured = 0.0, 0.0, 0.0
     cpu_total, floor_of_cpu = 0.0, 0.0
+    beside_runs = {
+        preset: found
+        for preset in presets
+        if (
+            found := next(
+                (b for d in args.measured if (b := beside_floor(d / "runs" / preset))), None
+            )
+        )
+    }
+    beside = bool(beside_runs)
+    measured_beside, beside_total, drifts = 0.0, 0.0, []
     for preset in presets:
         f = floors[preset]
         floor, busy_floor = f["floor_s"], f["busy_floor_s"] if busy else None
@@ -425,6 +455,15 @@ def main() -> None:
         cells.append(f"{got / floor:.2f}x" if got is not None else "-")
         if busy:
             cells.append(f"{got / busy_floor:.2f}x" if got is not None else "-")
+        if beside:
+            pair = beside_runs.get(preset)
+            near = None if pair is None else pair[0]
+            if near is not None and got is not None:
+                measured_beside += got
+                beside_total += near
+                drifts.append(max(pair) / min(pair) - 1.0)
+            cells.append(f"{near / 60:.2f}" if near is not None else "-")
+            cells.append(f"{got / near:.2f}x" if near is not None and got is not None else "-")
         rows.append("| " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
 
@@ -442,6 +481,8 @@ def main() -> None:
     header += ["measured iterations (min)", "measured / floor"]
     if busy:
         header.append("measured / busy floor")
+    if beside:
+        header += ["floor beside the run (min)", "measured / floor beside"]
     wall_floor = floor_total / cores / 60
     lines = [
         "# Paper profile: the matmul floor",
@@ -454,12 +495,20 @@ def main() -> None:
         "seeds stacked) replayed alone, times the run's updates. Nothing else an update or a "
         "rollout does is counted, so no implementation of these budgets can be faster. "
         "Floor: one replay at a time, the other cores idle (one replay per distinct set of "
-        "GEMMs, the replays timed in turn, round by round, across the whole measurement)"
+        "GEMMs, every set timed in turn, round by round, across the whole measurement)"
         + (
-            f"; busy floor: {jobs} processes replaying at once, one thread each, as the "
-            "reproduction trains its runs (each takes every set in turn, the processes starting "
-            "at different sets; a round counts only if every process replayed throughout it)."
+            f"; busy floor: {jobs} processes replaying every set in turn at once, one thread "
+            "each, as the reproduction trains its runs (the processes starting at different "
+            "sets; a round counts only if every process replayed throughout it), its rounds "
+            "taken in turn with the floor's"
             if busy
+            else ""
+        )
+        + (
+            "; floor beside the run: the run's GEMMs replayed in its own process just before "
+            "and just after it trained, while the other job trained "
+            "(`benchmarks/profile_beside_floors.py`), the lesser of the two."
+            if beside
             else "."
         ),
         "",
@@ -490,6 +539,16 @@ def main() -> None:
                 f"({busy_ratio:.2f}x; target <= {TARGET_RATIO}x: "
                 f"{'met' if busy_ratio <= TARGET_RATIO else 'missed'})."
             )
+    if beside_total > 0:
+        beside_ratio = measured_beside / beside_total
+        lines.append(
+            f"- Against the floors measured beside the runs, in the same minutes of the host: "
+            f"{measured_beside / 60:.1f} min against a floor of {beside_total / 60:.1f} min "
+            f"({beside_ratio:.2f}x; target <= {TARGET_RATIO}x: "
+            f"{'met' if beside_ratio <= TARGET_RATIO else 'missed'}); a run's two replays, "
+            f"before and after it, differ by {statistics.median(drifts):.0%} in the median run "
+            f"and {max(drifts):.0%} at most ({len(drifts)} runs)."
+        )
     if floor_of_cpu > 0:
         cpu_ratio = cpu_total / floor_of_cpu
         lines.append(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import json
 import os
 import subprocess
 import sys
@@ -122,3 +123,44 @@ def test_alone_and_busy_best_of_times_every_set_both_ways():
         assert len(best) == 2 and 0.0 < best[0] < best[1] < 1.0
     alone, busy = gemm_replay.alone_and_busy_best_of([small], 10, rounds=2, jobs=1)
     assert busy is None and 0.0 < alone[0] < 1.0
+
+
+def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_path):
+    import csv
+
+    from cptmarl.training.config import load_config
+    from cptmarl.training.runner import train
+
+    config = load_config(
+        dict(
+            env="auction",
+            env_kwargs={"n_bidders": 2},
+            variant="cpt",
+            agents="tk92",
+            iterations=3,
+            num_envs=4,
+            steps_per_iteration=2,
+            updates_per_iteration=2,
+            batch_size=8,
+            buffer_size=64,
+            hidden=[8],
+            seeds=[0, 1],
+        )
+    )
+    beside = _benchmark("profile_beside_floors")
+    beside.BesideTrain(rounds=2, seconds=0.05)(config, tmp_path / "beside", progress=False)
+    train(config, tmp_path / "plain", progress=False)
+
+    def learned(run):  # every column but the timings
+        with open(run / "metrics.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        timing = {"env_steps_per_s", "updates_per_s", "wall_s", "cpu_s"}
+        return [{k: v for k, v in r.items() if k not in timing} for r in rows]
+
+    assert learned(tmp_path / "beside") == learned(tmp_path / "plain")
+    lo, hi = _paper_profile().beside_floor(tmp_path / "beside")
+    record = json.loads((tmp_path / "beside" / "matmul_floor.json").read_text())
+    times = record["matmuls_per_update_s"]
+    assert 0.0 < lo <= hi
+    assert lo == pytest.approx(min(times.values()) * 3 * 2)  # 3 iterations x 2 updates
+    assert _paper_profile().beside_floor(tmp_path / "plain") is None
