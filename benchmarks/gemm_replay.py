@@ -221,10 +221,13 @@ def alone_and_busy_best_of(
                     if begin <= t0 and t1 <= end:
                         busy[g] = min(busy[g], seconds)
     finally:
+        start.abort()  # a process still waiting for a dead one's round gives up
         for c in commands:
             c.put("stop")
         for w in workers:
-            w.join()
+            w.join(timeout=60)
+            if w.is_alive():
+                w.terminate()
     if jobs == 1:
         return alone, None
     missing = [g for g in range(n) if busy[g] == float("inf")]

@@ -41,9 +41,11 @@ floors measured on the machine that ran it.
     python benchmarks/paper_profile.py --slice 12 --presets tag-baseline spread-moderate
 
 trains only the first ITERATIONS of each named run instead (its profile settings, one thread,
-``compile`` as the run resolves it) and compares its iterations after the first two (compile,
-buffer filling) with their floor; writes benchmarks/results/paper_profile_slices.md. A quick
-look at where a preset stands, not the profile's measurement.
+``compile`` as the run resolves it) and compares each iteration after the first two (compile,
+buffer filling) with a replay of its floor taken right after it; writes
+benchmarks/results/paper_profile_slices.md. A look at where a preset's code stands against
+its floor in the same minutes of the host, alone on the machine; not the profile's
+measurement.
 """
 
 from __future__ import annotations
@@ -65,7 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from gemm_replay import (  # noqa: E402
     alone_and_busy_best_of,
     record_matmuls,
-    replay_seconds,
+    replay_pass,
 )
 from machine import cpu_model  # noqa: E402
 
@@ -100,12 +102,6 @@ def record_update(preset: str) -> tuple[list, float, int, int, int]:
     return calls, gflop, iterations * per_iteration, seeds, iterations
 
 
-def update_floor_s(preset: str, repeats: int) -> tuple[float, float, int, int, int]:
-    """(matmul seconds per update, GFLOP per update, updates in the run, seeds, iterations)."""
-    calls, *sizes = record_update(preset)
-    return replay_seconds(calls, repeats=repeats, rounds=3), *sizes
-
-
 def gemm_signature(calls: list) -> tuple:
     """What a replay of ``calls`` depends on: runs with equal signatures share one floor."""
     return tuple((c.op, c.inputs, tuple(sorted(c.kwargs.items()))) for c in calls)
@@ -136,23 +132,34 @@ def update_floors(presets: list[str], repeats: int, jobs: int, rounds: int = 6) 
     ]
 
 
-def slice_rows(presets: list[str], iterations: int, repeats: int) -> list[str]:
-    """Per preset: floor and measured seconds per iteration over a slice of the run."""
+def slice_rows(presets: list[str], iterations: int) -> list[str]:
+    """Per preset: floor and measured seconds per iteration over a slice of the run.
+
+    After the first two iterations (compile, buffer filling), each iteration is followed by
+    one replay of its updates' GEMMs (as many passes as it has updates), so that an iteration
+    and its floor are timed in the same minute of the host: the ratio is the median of the
+    pairs' ratios."""
     rows = []
     for preset in presets:
-        per_update, _, _, seeds, _ = update_floor_s(preset, repeats)
+        calls, _, _, seeds, _ = record_update(preset)
+        floor_pass = replay_pass(calls)
         full = load_config(run_mapping(preset, "paper", seeds_for(preset)))
         per_iteration = full.updates_per_iteration
         # compile as the whole run would (auto counts the run's updates, not the slice's)
         config = dataclasses.replace(full, iterations=iterations, threads=1, compile=compiles(full))
         trainer = Trainer(config)
-        walls = []
-        for _ in range(iterations):
+        walls, floors = [], []
+        for it in range(iterations):
             t0 = time.perf_counter()
             trainer.run_iteration()
             walls.append(time.perf_counter() - t0)
-        steady = statistics.median(walls[2:])
-        floor = per_update * per_iteration
+            if it >= 2:
+                t0 = time.perf_counter()
+                for _ in range(per_iteration):
+                    floor_pass()
+                floors.append(time.perf_counter() - t0)
+        steady, floor = statistics.median(walls[2:]), statistics.median(floors)
+        ratio = statistics.median(w / f for w, f in zip(walls[2:], floors, strict=True))
         rollout = statistics.median(
             trainer.config.num_envs
             * trainer.config.steps_per_iteration
@@ -163,7 +170,7 @@ def slice_rows(presets: list[str], iterations: int, repeats: int) -> list[str]:
         rows.append(
             f"| {preset} | {seeds} | {'yes' if config.compile else 'no'} | "
             f"{floor * 1e3:.0f} | {steady * 1e3:.0f} | {rollout * 1e3:.0f} | "
-            f"{steady / floor:.2f}x | {walls[0]:.1f} |"
+            f"{ratio:.2f}x | {walls[0]:.1f} |"
         )
         print(rows[-1], flush=True)
     return rows
@@ -239,8 +246,8 @@ def time_split(run_dir: Path) -> TimeSplit | None:
 def beside_floor(run_dir: Path) -> tuple[float, float] | None:
     """The run's floor in seconds, from the matmul seconds per update replayed just before
     and just after it trained (``matmul_floor.json``, written by
-    ``benchmarks/profile_beside_floors.py``) times its updates (its ``config.yaml``): (the
-    lesser, the greater). None where either file is missing or cannot be read."""
+    ``benchmarks/profile_beside_floors.py``) times its updates (its ``config.yaml``): (before,
+    after). None where either file is missing or cannot be read."""
     try:
         record = json.loads((run_dir / "matmul_floor.json").read_text(encoding="utf-8"))
         times = record["matmuls_per_update_s"]
@@ -251,7 +258,65 @@ def beside_floor(run_dir: Path) -> tuple[float, float] | None:
     if not (before > 0 and after > 0):
         return None
     updates = config.iterations * config.updates_per_iteration
-    return min(before, after) * updates, max(before, after) * updates
+    return before * updates, after * updates
+
+
+def beside_lines(presets: list[str], measured: list[Path]) -> list[str]:
+    """The table of the measured runs against the floors measured beside them, and totals."""
+    rows, wall, cpu, least, mean, least_of_cpu, drifts = [], 0.0, 0.0, 0.0, 0.0, 0.0, []
+    for preset in presets:
+        found = next(
+            (
+                (split, pair)
+                for d in measured
+                if (split := time_split(d / "runs" / preset))
+                and (pair := beside_floor(d / "runs" / preset))
+            ),
+            None,
+        )
+        if found is None:
+            continue
+        split, (before, after) = found
+        low = min(before, after)
+        wall, least, mean = wall + split.total_s, least + low, mean + (before + after) / 2
+        drifts.append(max(before, after) / low - 1.0)
+        if split.cpu_s is not None:
+            cpu, least_of_cpu = cpu + split.cpu_s, least_of_cpu + low
+        cells = [preset, *(f"{x / 60:.2f}" for x in (before, after, split.total_s))]
+        cells.append(f"{split.total_s / low:.2f}x")
+        cells.append(f"{split.cpu_s / low:.2f}x" if split.cpu_s is not None else "-")
+        rows.append("| " + " | ".join(cells) + " |")
+    if not rows:
+        return []
+    ratio = wall / least
+    lines = [
+        "",
+        "## Against floors measured beside the runs",
+        "",
+        "Each run's GEMMs replayed in its own process just before and just after it trained, "
+        "while the other job trained its own run (`benchmarks/profile_beside_floors.py`): "
+        "floors from the same minutes of the host as the run. Minutes of one core; the ratios "
+        "against the lesser of the two.",
+        "",
+        "| preset | floor before (min) | floor after (min) | measured (min) | measured / floor "
+        "| CPU time / floor |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"- Against the floors measured beside the runs: {wall / 60:.1f} min against a floor "
+        f"of {least / 60:.1f} min ({ratio:.2f}x; target <= {TARGET_RATIO}x: "
+        f"{'met' if ratio <= TARGET_RATIO else 'missed'}); against the means of each run's two "
+        f"floors ({mean / 60:.1f} min), {wall / mean:.2f}x.",
+        f"- A run's two floors differ by {statistics.median(drifts):.0%} in the median run and "
+        f"{max(drifts):.0%} at most ({len(drifts)} runs).",
+    ]
+    if least_of_cpu > 0:
+        lines.append(
+            f"- Their CPU time (`cpu_s`, without what the host took from the guest): "
+            f"{cpu / 60:.1f} min against {least_of_cpu / 60:.1f} min "
+            f"({cpu / least_of_cpu:.2f}x)."
+        )
+    return lines
 
 
 def measure_floors(presets: list[str], repeats: int, jobs: int) -> dict[str, dict]:
@@ -372,14 +437,16 @@ def main() -> None:
             f"Machine: {cpu_model()}, {cores} cores, one torch thread, torch "
             f"{torch.__version__}, Python {platform.python_version()}",
             "",
-            f"The first {args.slice} iterations of each run (paper profile settings); medians "
-            "over the iterations after the first two. Floor: the update's matmuls alone times "
-            "the updates per iteration.",
+            f"The first {args.slice} iterations of each run (paper profile settings), after the "
+            "first two each followed by one replay of its updates' GEMMs (the update's matmuls "
+            "alone, as many passes as the iteration has updates), so that an iteration and its "
+            "floor are timed in the same minute of the host; medians over those iterations, "
+            "and iteration / floor the median of the pairs' ratios.",
             "",
             "| preset | seeds | compiled | floor per iteration (ms) | iteration (ms) | "
             "rollout (ms) | iteration / floor | first iteration (s) |",
             "|---|---|---|---|---|---|---|---|",
-            *slice_rows(args.presets or [], args.slice, args.repeats),
+            *slice_rows(args.presets or [], args.slice),
         ]
         out.write_text("\n".join(lines) + "\n", encoding="utf-8")
         print(f"wrote {out}")
@@ -415,17 +482,6 @@ def main() -> None:
     floor_total, busy_total = 0.0, 0.0
     measured_total, floor_of_measured, busy_of_measured = 0.0, 0.0, 0.0
     cpu_total, floor_of_cpu = 0.0, 0.0
-    beside_runs = {
-        preset: found
-        for preset in presets
-        if (
-            found := next(
-                (b for d in args.measured if (b := beside_floor(d / "runs" / preset))), None
-            )
-        )
-    }
-    beside = bool(beside_runs)
-    measured_beside, beside_total, drifts = 0.0, 0.0, []
     for preset in presets:
         f = floors[preset]
         floor, busy_floor = f["floor_s"], f["busy_floor_s"] if busy else None
@@ -455,15 +511,6 @@ def main() -> None:
         cells.append(f"{got / floor:.2f}x" if got is not None else "-")
         if busy:
             cells.append(f"{got / busy_floor:.2f}x" if got is not None else "-")
-        if beside:
-            pair = beside_runs.get(preset)
-            near = None if pair is None else pair[0]
-            if near is not None and got is not None:
-                measured_beside += got
-                beside_total += near
-                drifts.append(max(pair) / min(pair) - 1.0)
-            cells.append(f"{near / 60:.2f}" if near is not None else "-")
-            cells.append(f"{got / near:.2f}x" if near is not None and got is not None else "-")
         rows.append("| " + " | ".join(cells) + " |")
         print(rows[-1], flush=True)
 
@@ -481,8 +528,6 @@ def main() -> None:
     header += ["measured iterations (min)", "measured / floor"]
     if busy:
         header.append("measured / busy floor")
-    if beside:
-        header += ["floor beside the run (min)", "measured / floor beside"]
     wall_floor = floor_total / cores / 60
     lines = [
         "# Paper profile: the matmul floor",
@@ -504,13 +549,7 @@ def main() -> None:
             if busy
             else ""
         )
-        + (
-            "; floor beside the run: the run's GEMMs replayed in its own process just before "
-            "and just after it trained, while the other job trained "
-            "(`benchmarks/profile_beside_floors.py`), the lesser of the two."
-            if beside
-            else "."
-        ),
+        + ".",
         "",
         "| " + " | ".join(header) + " |",
         "|" + "---|" * len(header),
@@ -539,16 +578,6 @@ def main() -> None:
                 f"({busy_ratio:.2f}x; target <= {TARGET_RATIO}x: "
                 f"{'met' if busy_ratio <= TARGET_RATIO else 'missed'})."
             )
-    if beside_total > 0:
-        beside_ratio = measured_beside / beside_total
-        lines.append(
-            f"- Against the floors measured beside the runs, in the same minutes of the host: "
-            f"{measured_beside / 60:.1f} min against a floor of {beside_total / 60:.1f} min "
-            f"({beside_ratio:.2f}x; target <= {TARGET_RATIO}x: "
-            f"{'met' if beside_ratio <= TARGET_RATIO else 'missed'}); a run's two replays, "
-            f"before and after it, differ by {statistics.median(drifts):.0%} in the median run "
-            f"and {max(drifts):.0%} at most ({len(drifts)} runs)."
-        )
     if floor_of_cpu > 0:
         cpu_ratio = cpu_total / floor_of_cpu
         lines.append(
@@ -556,6 +585,7 @@ def main() -> None:
             f"from it; without the compiler's worker processes): {cpu_total / 60:.1f} min "
             f"against a floor of {floor_of_cpu / 60:.1f} min ({cpu_ratio:.2f}x)."
         )
+    lines += beside_lines(presets, args.measured)
     lines += breakdown_lines(presets, floors, args.measured)
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -158,9 +158,10 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
         return [{k: v for k, v in r.items() if k not in timing} for r in rows]
 
     assert learned(tmp_path / "beside") == learned(tmp_path / "plain")
-    lo, hi = _paper_profile().beside_floor(tmp_path / "beside")
+    before, after = _paper_profile().beside_floor(tmp_path / "beside")
     record = json.loads((tmp_path / "beside" / "matmul_floor.json").read_text())
     times = record["matmuls_per_update_s"]
-    assert 0.0 < lo <= hi
-    assert lo == pytest.approx(min(times.values()) * 3 * 2)  # 3 iterations x 2 updates
+    assert 0.0 < before < 1.0 and 0.0 < after < 1.0
+    assert before == pytest.approx(times["before"] * 3 * 2)  # 3 iterations x 2 updates
+    assert after == pytest.approx(times["after"] * 3 * 2)
     assert _paper_profile().beside_floor(tmp_path / "plain") is None
