@@ -128,25 +128,11 @@ def test_alone_and_busy_best_of_times_every_set_both_ways():
 def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_path):
     import csv
 
-    from cptmarl.training.config import load_config
+    from test_checkpoints import tiny  # a small auction run: 3 iterations of 2 updates
+
     from cptmarl.training.runner import train
 
-    config = load_config(
-        dict(
-            env="auction",
-            env_kwargs={"n_bidders": 2},
-            variant="cpt",
-            agents="tk92",
-            iterations=3,
-            num_envs=4,
-            steps_per_iteration=2,
-            updates_per_iteration=2,
-            batch_size=8,
-            buffer_size=64,
-            hidden=[8],
-            seeds=[0, 1],
-        )
-    )
+    config = tiny()
     beside = _benchmark("profile_beside_floors")
     beside.BesideTrain(rounds=2, seconds=0.05)(config, tmp_path / "beside", progress=False)
     train(config, tmp_path / "plain", progress=False)
