@@ -86,20 +86,28 @@ TARGET_MIN = 30.0
 TARGET_RATIO = 1.3
 
 
-def record_update(preset: str) -> tuple[list, float, int, int, int]:
-    """(one update's GEMMs, GFLOP per update, updates in the run, seeds, iterations)."""
-    seeds = seeds_for(preset)
-    mapping = run_mapping(preset, "paper", seeds)
-    iterations, per_iteration = mapping["iterations"], mapping.get("updates_per_iteration", 100)
-    # eager, one thread: inductor runs the same GEMMs as external kernels a dispatch mode misses
-    mapping.update(iterations=1, compile=False, threads=1)
-    trainer = Trainer(load_config(mapping))
+def record_config_update(config) -> tuple[list, float]:
+    """(one update's GEMMs, GFLOP per update) of ``config``, from a throwaway copy after one
+    iteration of rollouts; eager on one thread, since inductor runs the same GEMMs as external
+    kernels a dispatch mode misses. Every random draw of a run comes from its own seeded
+    generators, so a live run of the same config in the same process is not touched."""
+    copy = dataclasses.replace(config, iterations=1, compile=False, threads=1)
+    trainer = Trainer(copy)
     trainer.run_iteration()  # fills the buffer past one batch; Adam's state exists
-    batch = trainer.buffer.sample(trainer.config.batch_size, trainer.replay_gens)
+    batch = trainer.buffer.sample(copy.batch_size, trainer.replay_gens)
     learner = trainer.setup.learner
     calls, _ = record_matmuls(lambda: learner.update(batch))
-    gflop = sum(c.flops for c in calls) / 1e9
-    return calls, gflop, iterations * per_iteration, seeds, iterations
+    return calls, sum(c.flops for c in calls) / 1e9
+
+
+def record_update(preset: str) -> tuple[list, float, int, int, int]:
+    """(one update's GEMMs, GFLOP per update, updates in the run, seeds, iterations) of a run
+    of the paper profile."""
+    seeds = seeds_for(preset)
+    config = load_config(run_mapping(preset, "paper", seeds))
+    calls, gflop = record_config_update(config)
+    updates = config.iterations * config.updates_per_iteration
+    return calls, gflop, updates, seeds, config.iterations
 
 
 def gemm_signature(calls: list) -> tuple:
@@ -428,6 +436,10 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     cores = os.cpu_count() or 1
+    if args.slice is not None and args.slice < 3:
+        sys.exit(
+            f"--slice must be at least 3 (the first two iterations are not timed), got {args.slice}"
+        )
     if args.slice is not None:
         out = args.out.with_name("paper_profile_slices.md")
         lines = [

@@ -32,25 +32,13 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import record_matmuls, replay_pass  # noqa: E402
+from gemm_replay import replay_pass  # noqa: E402
+from paper_profile import record_config_update  # noqa: E402
 
 from cptmarl.reproduction.reproduce import available_cores, reproduce  # noqa: E402
-from cptmarl.training.runner import Trainer, train  # noqa: E402
+from cptmarl.training.runner import train  # noqa: E402
 
 FLOOR_FILE = "matmul_floor.json"
-
-
-def record_config_update(config) -> tuple[list, float]:
-    """(one update's GEMMs, GFLOP per update) of ``config``, from a throwaway eager copy on one
-    thread after one iteration of rollouts (the live run's state is not touched: every random
-    draw of a run comes from its own seeded generators)."""
-    copy = dataclasses.replace(config, iterations=1, compile=False, threads=1)
-    trainer = Trainer(copy)
-    trainer.run_iteration()  # fills the buffer past one batch; Adam's state exists
-    batch = trainer.buffer.sample(copy.batch_size, trainer.replay_gens)
-    learner = trainer.setup.learner
-    calls, _ = record_matmuls(lambda: learner.update(batch))
-    return calls, sum(c.flops for c in calls) / 1e9
 
 
 def replay_best(calls: list, rounds: int, seconds: float) -> float:
