@@ -16,8 +16,9 @@ replayed alone (``benchmarks/gemm_replay.py``: one update recorded from a throwa
 the run's config after one iteration of rollouts, as ``paper_profile.py`` records it), while the
 other jobs train theirs. Each run's ``runs/<preset>/matmul_floor.json`` keeps both (seconds per
 update, best of ``--rounds`` rounds), which ``paper_profile.py --measured`` reads. The replays
-lie outside the runs' measured iterations (``wall_s``) and add about 3% to the profile's wall
-time. A finished run is kept as ``cptmarl reproduce`` keeps it; a resumed one is measured again.
+lie outside the runs' measured iterations (``wall_s``); with one recording and two replays of
+about 4 s per run they add a few minutes to the profile's wall time. A finished run is kept
+as ``cptmarl reproduce`` keeps it; a resumed one is measured again.
 """
 
 from __future__ import annotations
@@ -96,6 +97,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5, help="timed rounds per replay")
     parser.add_argument("--seconds", type=float, default=4.0, help="seconds per replay")
     args = parser.parse_args()
+    if args.rounds < 1 or not args.seconds > 0:
+        sys.exit(f"--rounds must be >= 1 and --seconds > 0, got {args.rounds} and {args.seconds}")
     reproduce(
         args.out,
         profile=args.profile,
