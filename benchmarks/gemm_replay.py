@@ -123,18 +123,19 @@ def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:
     return interleaved_best_of([fn], repeats, rounds)[0]
 
 
+def _timed(passes, g: int, repeats: int) -> tuple[float, float, int, float]:
+    """``repeats`` passes of replay ``g``: ``(t0, t1, g, seconds per pass)``."""
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        passes[g]()
+    t1 = time.perf_counter()
+    return t0, t1, g, (t1 - t0) / repeats
+
+
 def _timed_round(passes, repeats, offset) -> list[tuple[float, float, int, float]]:
-    """One pass of every replay in turn, beginning at ``offset``: ``(t0, t1, index, seconds
-    per pass)`` per replay."""
-    samples, n = [], len(passes)
-    for k in range(n):
-        g = (offset + k) % n
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            passes[g]()
-        t1 = time.perf_counter()
-        samples.append((t0, t1, g, (t1 - t0) / repeats))
-    return samples
+    """Every replay in turn, beginning at ``offset`` (:func:`_timed` of each)."""
+    n = len(passes)
+    return [_timed(passes, (offset + k) % n, repeats) for k in range(n)]
 
 
 def _replay_worker(call_sets, repeats, offset, commands, results, start, finished) -> None:
@@ -158,7 +159,7 @@ def _replay_worker(call_sets, repeats, offset, commands, results, start, finishe
             finished.value += 1
         k = offset
         while finished.value < start.parties:
-            samples += _timed_round(passes[k : k + 1], repeats, 0)
+            samples.append(_timed(passes, k, repeats))
             k = (k + 1) % len(passes)
         results.put(samples)
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 from pathlib import Path
@@ -33,10 +32,12 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import replay_pass  # noqa: E402
+from gemm_replay import best_of, replay_pass  # noqa: E402
 from paper_profile import record_config_update  # noqa: E402
 
+from cptmarl.errors import UserError  # noqa: E402
 from cptmarl.reproduction.reproduce import available_cores, reproduce  # noqa: E402
+from cptmarl.training.io import atomic_write_json  # noqa: E402
 from cptmarl.training.runner import train  # noqa: E402
 
 FLOOR_FILE = "matmul_floor.json"
@@ -49,14 +50,7 @@ def replay_best(calls: list, rounds: int, seconds: float) -> float:
     for _ in range(5):
         one_pass()
     per_pass = max((time.perf_counter() - t0) / 5, 1e-6)
-    repeats = max(1, round(seconds / rounds / per_pass))
-    best = float("inf")
-    for _ in range(rounds):
-        t0 = time.perf_counter()
-        for _ in range(repeats):
-            one_pass()
-        best = min(best, (time.perf_counter() - t0) / repeats)
-    return best
+    return best_of(one_pass, max(1, round(seconds / rounds / per_pass)), rounds)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,10 +75,7 @@ class BesideTrain:
             "rounds": self.rounds,
             "seconds_per_replay": self.seconds,
         }
-        path = Path(out_dir) / FLOOR_FILE
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
-        tmp.replace(path)
+        atomic_write_json(Path(out_dir) / FLOOR_FILE, record)
         return result
 
 
@@ -99,13 +90,16 @@ def main() -> None:
     args = parser.parse_args()
     if args.rounds < 1 or not args.seconds > 0:
         sys.exit(f"--rounds must be >= 1 and --seconds > 0, got {args.rounds} and {args.seconds}")
-    reproduce(
-        args.out,
-        profile=args.profile,
-        only=args.only,
-        jobs=args.jobs,
-        train_fn=BesideTrain(rounds=args.rounds, seconds=args.seconds),
-    )
+    try:
+        reproduce(
+            args.out,
+            profile=args.profile,
+            only=args.only,
+            jobs=args.jobs,
+            train_fn=BesideTrain(rounds=args.rounds, seconds=args.seconds),
+        )
+    except UserError as exc:  # a bad --profile, --only, --jobs or --out: one line
+        sys.exit(str(exc))
 
 
 if __name__ == "__main__":

@@ -118,9 +118,10 @@ def test_alone_and_busy_best_of_times_every_set_both_ways():
     gemm_replay = _benchmark("gemm_replay")
     small, _ = gemm_replay.record_matmuls(lambda: torch.randn(8, 8) @ torch.randn(8, 8))
     large, _ = gemm_replay.record_matmuls(lambda: torch.randn(96, 96) @ torch.randn(96, 96))
-    alone, busy = gemm_replay.alone_and_busy_best_of([small, large], 300, rounds=3, jobs=2)
+    # the large set first: a pass of the small one counted as set 0's would undercut it
+    alone, busy = gemm_replay.alone_and_busy_best_of([large, small], 300, rounds=3, jobs=2)
     for best in (alone, busy):
-        assert len(best) == 2 and 0.0 < best[0] < best[1] < 1.0
+        assert len(best) == 2 and 0.0 < best[1] < best[0] < 1.0
     alone, busy = gemm_replay.alone_and_busy_best_of([small], 10, rounds=2, jobs=1)
     assert busy is None and 0.0 < alone[0] < 1.0
 
@@ -128,7 +129,7 @@ def test_alone_and_busy_best_of_times_every_set_both_ways():
 def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_path):
     import csv
 
-    from test_checkpoints import tiny  # a small auction run: 3 iterations of 2 updates
+    from test_checkpoints import TIMING, tiny  # tiny: a small auction run, 3 iterations of 2
 
     from cptmarl.training.runner import train
 
@@ -140,8 +141,7 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
     def learned(run):  # every column but the timings
         with open(run / "metrics.csv", newline="") as f:
             rows = list(csv.DictReader(f))
-        timing = {"env_steps_per_s", "updates_per_s", "wall_s", "cpu_s"}
-        return [{k: v for k, v in r.items() if k not in timing} for r in rows]
+        return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
     assert learned(tmp_path / "beside") == learned(tmp_path / "plain")
     before, after = _paper_profile().beside_floor(tmp_path / "beside")
