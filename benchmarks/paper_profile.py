@@ -327,6 +327,114 @@ def beside_lines(presets: list[str], measured: list[Path]) -> list[str]:
     return lines
 
 
+@dataclasses.dataclass(frozen=True)
+class DuringFloor:
+    """A run's floor from replays beside its iterations (``matmul_floor.json``'s ``during``)."""
+
+    samples: int
+    every: int  # the sampled iterations' spacing
+    floor_per_iteration_s: float  # the replays' mean: one iteration's updates as GEMMs only
+    iterations: int
+    paired_ratio: float  # median over the sampled iterations of wall_s / their replay
+    sampled_wall_s: float
+    sampled_floor_s: float
+    floor_cpu_per_iteration_s: float
+
+    @property
+    def floor_s(self) -> float:
+        return self.floor_per_iteration_s * self.iterations
+
+
+def during_floor(run_dir: Path) -> DuringFloor | None:
+    """The run's :class:`DuringFloor`; None where ``matmul_floor.json`` has no samples (runs
+    measured before they were taken) or a run resumed part-way (its samples cover only part)."""
+    try:
+        record = json.loads((run_dir / "matmul_floor.json").read_text(encoding="utf-8"))
+        during = record["during"]
+        samples = [
+            (float(x["wall_s"]), float(x["floor_s"]), float(x["floor_cpu_s"]))
+            for x in during["samples"]
+        ]
+        config = load_config(run_dir / "config.yaml")
+    except (OSError, ValueError, KeyError, TypeError, UserError):
+        return None
+    if not samples or during.get("resumed") or any(not (f > 0) for _, f, _ in samples):
+        return None
+    return DuringFloor(
+        samples=len(samples),
+        every=int(during["every"]),
+        floor_per_iteration_s=statistics.fmean(f for _, f, _ in samples),
+        iterations=config.iterations,
+        paired_ratio=statistics.median(w / f for w, f, _ in samples),
+        sampled_wall_s=sum(w for w, _, _ in samples),
+        sampled_floor_s=sum(f for _, f, _ in samples),
+        floor_cpu_per_iteration_s=statistics.fmean(c for _, _, c in samples),
+    )
+
+
+def during_lines(presets: list[str], measured: list[Path]) -> list[str]:
+    """The table of the measured runs against the floors replayed beside their iterations."""
+    rows, spacings = [], set()
+    wall = cpu = floor = floor_cpu = sampled_wall = sampled_floor = 0.0
+    for preset in presets:
+        found = next(
+            (
+                (split, during)
+                for d in measured
+                if (split := time_split(d / "runs" / preset))
+                and (during := during_floor(d / "runs" / preset))
+            ),
+            None,
+        )
+        if found is None:
+            continue
+        split, during = found
+        spacings.add(during.every)
+        wall, floor = wall + split.total_s, floor + during.floor_s
+        sampled_wall += during.sampled_wall_s
+        sampled_floor += during.sampled_floor_s
+        if split.cpu_s is not None:
+            cpu += split.cpu_s
+            floor_cpu += during.floor_cpu_per_iteration_s * during.iterations
+        rows.append(
+            f"| {preset} | {during.samples} | {during.paired_ratio:.2f}x | "
+            f"{during.floor_s / 60:.2f} | {split.total_s / 60:.2f} | "
+            f"{split.total_s / during.floor_s:.2f}x |"
+        )
+    if not rows:
+        return []
+    ratio = wall / floor
+    lines = [
+        "",
+        "## Against floors replayed beside the iterations",
+        "",
+        f"In each run's process, after every {'/'.join(map(str, sorted(spacings)))}th "
+        "iteration (past the first two and any actor "
+        "warm-up), that iteration's updates replayed as GEMMs only, so that an iteration and "
+        "its floor are timed in the same minute of the host (`benchmarks/profile_beside_floors.py"
+        "`). A run's floor: the replays' mean times its iterations (a warm-up's critic-only "
+        "updates counted as whole ones). Its measured time is every iteration's, the first "
+        "(compile) and the rollouts included. Minutes of one core.",
+        "",
+        "| preset | sampled iterations | sampled: iteration / its floor (median) "
+        "| floor (min) | measured (min) | measured / floor |",
+        "|---|---|---|---|---|---|",
+        *rows,
+        "",
+        f"- Against the floors replayed beside the iterations: {wall / 60:.1f} min against a "
+        f"floor of {floor / 60:.1f} min ({ratio:.2f}x; target <= {TARGET_RATIO}x: "
+        f"{'met' if ratio <= TARGET_RATIO else 'missed'}).",
+        f"- The sampled iterations alone (no compile): {sampled_wall / 60:.1f} min against "
+        f"their replays' {sampled_floor / 60:.1f} min ({sampled_wall / sampled_floor:.2f}x).",
+    ]
+    if floor_cpu > 0:
+        lines.append(
+            f"- CPU time (`cpu_s`, and the replays' own): {cpu / 60:.1f} min against "
+            f"{floor_cpu / 60:.1f} min ({cpu / floor_cpu:.2f}x)."
+        )
+    return lines
+
+
 def measure_floors(presets: list[str], repeats: int, jobs: int) -> dict[str, dict]:
     """Per preset: its sizes and its floor alone and (``jobs`` > 1) with every core busy."""
     measured = {}
@@ -598,6 +706,7 @@ def main() -> None:
             f"against a floor of {floor_of_cpu / 60:.1f} min ({cpu_ratio:.2f}x)."
         )
     lines += beside_lines(presets, args.measured)
+    lines += during_lines(presets, args.measured)
     lines += breakdown_lines(presets, floors, args.measured)
     tmp = args.out.with_name(args.out.name + ".tmp")
     tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")

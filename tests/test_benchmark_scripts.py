@@ -129,13 +129,15 @@ def test_alone_and_busy_best_of_times_every_set_both_ways():
 def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_path):
     import csv
 
-    from test_checkpoints import TIMING, tiny  # tiny: a small auction run, 3 iterations of 2
+    from test_checkpoints import TIMING, tiny  # tiny: a small auction run, 2 updates a turn
 
     from cptmarl.training.runner import train
 
-    config = tiny()
+    config = tiny(iterations=6)
     beside = _benchmark("profile_beside_floors")
-    beside.BesideTrain(rounds=2, seconds=0.05)(config, tmp_path / "beside", progress=False)
+    run = beside.BesideTrain(rounds=2, seconds=0.05, every=2)
+    run(config, tmp_path / "runs" / "tiny", progress=False)
+    (tmp_path / "beside").symlink_to(tmp_path / "runs" / "tiny")
     train(config, tmp_path / "plain", progress=False)
 
     def learned(run):  # every column but the timings
@@ -148,6 +150,21 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
     record = json.loads((tmp_path / "beside" / "matmul_floor.json").read_text())
     times = record["matmuls_per_update_s"]
     assert 0.0 < before < 1.0 and 0.0 < after < 1.0
-    assert before == pytest.approx(times["before"] * 3 * 2)  # 3 iterations x 2 updates
-    assert after == pytest.approx(times["after"] * 3 * 2)
+    assert before == pytest.approx(times["before"] * 6 * 2)  # 6 iterations x 2 updates
+    assert after == pytest.approx(times["after"] * 6 * 2)
     assert _paper_profile().beside_floor(tmp_path / "plain") is None
+    # every 2nd iteration past the first two: iterations 3 and 5, each beside its replay
+    samples = record["during"]["samples"]
+    assert [s["iteration"] for s in samples] == [3, 5]
+    with open(tmp_path / "beside" / "metrics.csv", newline="") as f:
+        walls = {int(r["iteration"]): float(r["wall_s"]) for r in csv.DictReader(f)}
+    assert [s["wall_s"] for s in samples] == [walls[3], walls[5]]
+    during = _paper_profile().during_floor(tmp_path / "beside")
+    mean = (samples[0]["floor_s"] + samples[1]["floor_s"]) / 2
+    assert during.samples == 2 and during.floor_s == pytest.approx(mean * 6)
+    assert 0.0 < during.floor_s < 1.0 and during.paired_ratio > 0.0
+    assert _paper_profile().during_floor(tmp_path / "plain") is None
+    lines = _paper_profile().during_lines(["tiny", "absent"], [tmp_path])
+    ratio = sum(walls.values()) / during.floor_s
+    assert any(line.startswith("| tiny | 2 |") and f"{ratio:.2f}x |" in line for line in lines)
+    assert any(f"({ratio:.2f}x; target <= 1.3x" in line for line in lines)

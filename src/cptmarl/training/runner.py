@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -527,12 +528,22 @@ def resume_from(trainer: Trainer, ckpt: Path) -> None:
         ) from None
 
 
-def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bool = True) -> Path:
+def train(
+    config: TrainConfig,
+    out_dir: Path,
+    resume: bool = False,
+    progress: bool = True,
+    on_iteration: Callable[[Trainer], None] | None = None,
+) -> Path:
     """Train ``config`` into ``out_dir`` (see the module docstring); returns ``out_dir``.
 
     Writes ``config.yaml``, ``agents.json``, ``metrics.csv`` (rewritten atomically every
     iteration), ``checkpoints/last.pt`` (every ``checkpoint_every`` iterations and at the end),
     ``checkpoints/policy_iter_XXXXX.pt`` and, when done, ``finished.json``.
+
+    ``on_iteration``, if given, is called with the trainer after every iteration, once its
+    metrics and checkpoints are written: outside the iteration's ``wall_s``. It must not
+    change the trainer (the benchmarks use it to time a floor beside each iteration).
     """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
@@ -590,6 +601,8 @@ def train(config: TrainConfig, out_dir: Path, resume: bool = False, progress: bo
                 save_checkpoint(ckpt, "trainer", trainer.state_dict())
                 save_policy(trainer, out_dir / f"checkpoints/policy_iter_{done:05d}.pt")
                 last_saved = done
+            if on_iteration is not None:
+                on_iteration(trainer)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{sum(r['reward/mean'] for r in rows) / len(rows):.3g}")
