@@ -31,6 +31,10 @@ With ``--measured``, a second table splits each run's iterations into what they 
 at the run's early rate (iterations 1-5), the slowdown of the later iterations beyond that rate,
 the first iteration beyond a steady one (the compile, mostly) with any later stall of more than
 twice the run's median update, and the rollouts (``env_steps_per_s`` in ``metrics.csv``).
+Runs trained by ``benchmarks/profile_beside_floors.py`` add two tables from their
+``matmul_floor.json``: against the best-of replays just before and after each run, and against
+the replays beside every 10th iteration, timed like the iterations (one pass per update, in the
+run's process, in the same minute): the latter is the ratio for issue 25.
 
     python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json \
         --measured benchmarks/results/paper-profile-run
