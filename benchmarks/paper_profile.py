@@ -273,19 +273,21 @@ def beside_floor(run_dir: Path) -> tuple[float, float] | None:
     return before * updates, after * updates
 
 
+def first_measured(preset: str, measured: list[Path], floor_of):
+    """(``time_split``, ``floor_of``) of ``preset``'s run in the first of ``measured`` where both
+    can be read; None where none has them."""
+    for d in measured:
+        run_dir = d / "runs" / preset
+        if (split := time_split(run_dir)) and (floor := floor_of(run_dir)):
+            return split, floor
+    return None
+
+
 def beside_lines(presets: list[str], measured: list[Path]) -> list[str]:
     """The table of the measured runs against the floors measured beside them, and totals."""
     rows, wall, cpu, least, mean, least_of_cpu, drifts = [], 0.0, 0.0, 0.0, 0.0, 0.0, []
     for preset in presets:
-        found = next(
-            (
-                (split, pair)
-                for d in measured
-                if (split := time_split(d / "runs" / preset))
-                and (pair := beside_floor(d / "runs" / preset))
-            ),
-            None,
-        )
+        found = first_measured(preset, measured, beside_floor)
         if found is None:
             continue
         split, (before, after) = found
@@ -381,15 +383,7 @@ def during_lines(presets: list[str], measured: list[Path]) -> list[str]:
     rows, spacings = [], set()
     wall = cpu = floor = floor_cpu = sampled_wall = sampled_floor = 0.0
     for preset in presets:
-        found = next(
-            (
-                (split, during)
-                for d in measured
-                if (split := time_split(d / "runs" / preset))
-                and (during := during_floor(d / "runs" / preset))
-            ),
-            None,
-        )
+        found = first_measured(preset, measured, during_floor)
         if found is None:
             continue
         split, during = found
