@@ -1,8 +1,8 @@
 """The paper profile, trained with each run's matmul floor measured beside it.
 
     rm -rf /tmp/torchinductor_root
-    python benchmarks/profile_beside_floors.py --out /work/paper-run8        # ~115 min, 2 cores
-    python benchmarks/paper_profile.py --measured /work/paper-run8
+    python benchmarks/profile_beside_floors.py --out /work/paper-run9        # ~110 min, 2 cores
+    python benchmarks/paper_profile.py --measured /work/paper-run9
 
 Why: ``benchmarks/paper_profile.py`` measures the floors in the minutes after a reproduction,
 and on a VM whose speed drifts by the minute the same run came out 1.33x, 1.55x and 1.64x floors
@@ -21,9 +21,10 @@ recorded from a throwaway eager copy of the run's config after one iteration of 
   same minute of the host (``train``'s ``on_iteration``, outside the iteration's ``wall_s``).
 
 Each run's ``runs/<preset>/matmul_floor.json`` keeps both, which ``paper_profile.py
---measured`` reads. No replay lies inside a measured iteration; the replays beside every 10th
-iteration add about a tenth of the floors (5-7 min) to the profile's wall time. A finished run
-is kept as ``cptmarl reproduce`` keeps it; a resumed one is measured again.
+--measured`` reads. No replay lies inside a measured iteration; in the committed run the
+replays beside every 10th iteration took 14.9 min of one core (about 7.5 min of wall time on 2
+cores). A finished run is kept as ``cptmarl reproduce`` keeps it; a resumed one is measured
+again.
 """
 
 from __future__ import annotations
