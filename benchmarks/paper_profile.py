@@ -350,6 +350,10 @@ class DuringFloor:
     def floor_s(self) -> float:
         return self.floor_per_iteration_s * self.iterations
 
+    @property
+    def floor_cpu_s(self) -> float:
+        return self.floor_cpu_per_iteration_s * self.iterations
+
 
 def during_floor(run_dir: Path) -> DuringFloor | None:
     """The run's :class:`DuringFloor`; None where ``matmul_floor.json`` has no samples (runs
@@ -393,7 +397,7 @@ def during_lines(presets: list[str], measured: list[Path]) -> list[str]:
         sampled_floor += during.sampled_floor_s
         if split.cpu_s is not None:
             cpu += split.cpu_s
-            floor_cpu += during.floor_cpu_per_iteration_s * during.iterations
+            floor_cpu += during.floor_cpu_s
         rows.append(
             f"| {preset} | {during.samples} | {during.paired_ratio:.2f}x | "
             f"{during.floor_s / 60:.2f} | {split.total_s / 60:.2f} | "
@@ -406,9 +410,9 @@ def during_lines(presets: list[str], measured: list[Path]) -> list[str]:
         "",
         "## Against floors replayed beside the iterations",
         "",
-        f"In each run's process, after every {'/'.join(map(str, sorted(spacings)))}th "
-        "iteration (past the first two and any actor "
-        "warm-up), that iteration's updates replayed as GEMMs only, so that an iteration and "
+        f"In each run's process, after one iteration in every "
+        f"{'/'.join(map(str, sorted(spacings)))} (past the first two and any actor warm-up), "
+        "that iteration's updates replayed as GEMMs only, so that an iteration and "
         "its floor are timed in the same minute of the host (`benchmarks/profile_beside_floors.py"
         "`). A run's floor: the replays' mean times its iterations (a warm-up's critic-only "
         "updates counted as whole ones). Its measured time is every iteration's, the first "

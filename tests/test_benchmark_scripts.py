@@ -135,9 +135,8 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
 
     config = tiny(iterations=6)
     beside = _benchmark("profile_beside_floors")
-    run = beside.BesideTrain(rounds=2, seconds=0.05, every=2)
-    run(config, tmp_path / "runs" / "tiny", progress=False)
-    (tmp_path / "beside").symlink_to(tmp_path / "runs" / "tiny")
+    run_dir = tmp_path / "runs" / "tiny"  # where during_lines looks for the preset "tiny"
+    beside.BesideTrain(rounds=2, seconds=0.05, every=2)(config, run_dir, progress=False)
     train(config, tmp_path / "plain", progress=False)
 
     def learned(run):  # every column but the timings
@@ -145,9 +144,9 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
             rows = list(csv.DictReader(f))
         return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
 
-    assert learned(tmp_path / "beside") == learned(tmp_path / "plain")
-    before, after = _paper_profile().beside_floor(tmp_path / "beside")
-    record = json.loads((tmp_path / "beside" / "matmul_floor.json").read_text())
+    assert learned(run_dir) == learned(tmp_path / "plain")
+    before, after = _paper_profile().beside_floor(run_dir)
+    record = json.loads((run_dir / "matmul_floor.json").read_text())
     times = record["matmuls_per_update_s"]
     assert 0.0 < before < 1.0 and 0.0 < after < 1.0
     assert before == pytest.approx(times["before"] * 6 * 2)  # 6 iterations x 2 updates
@@ -156,10 +155,10 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
     # every 2nd iteration past the first two: iterations 3 and 5, each beside its replay
     samples = record["during"]["samples"]
     assert [s["iteration"] for s in samples] == [3, 5]
-    with open(tmp_path / "beside" / "metrics.csv", newline="") as f:
+    with open(run_dir / "metrics.csv", newline="") as f:
         walls = {int(r["iteration"]): float(r["wall_s"]) for r in csv.DictReader(f)}
     assert [s["wall_s"] for s in samples] == [walls[3], walls[5]]
-    during = _paper_profile().during_floor(tmp_path / "beside")
+    during = _paper_profile().during_floor(run_dir)
     mean = (samples[0]["floor_s"] + samples[1]["floor_s"]) / 2
     assert during.samples == 2 and during.floor_s == pytest.approx(mean * 6)
     assert 0.0 < during.floor_s < 1.0 and during.paired_ratio > 0.0
