@@ -64,42 +64,51 @@ def quantile_huber_loss(
     Huber, weight ``1 - tau``), ``p - kappa <= t < p`` (quadratic, ``1 - tau``),
     ``p <= t <= p + kappa`` (quadratic, ``tau``) and ``t > p + kappa`` (linear, ``tau``). Each
     run's loss is a polynomial in ``p`` whose coefficients are its count and the sums of ``t``
-    and ``t^2``, which prefix sums give after three ``searchsorted``; the runs' bounds are
-    piecewise constant in ``p``, so autograd of these polynomials is the exact gradient
-    ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) / kappa``. Sums are taken
-    in float64 so that differences of prefix sums keep float32 accuracy. Compiled updates
+    and ``t^2``, which prefix sums give after three ``searchsorted``; together the four are one
+    quadratic in ``p``. The runs' bounds are piecewise constant in ``p``, so its derivative is
+    the exact gradient ``d loss / d p_k = -mean_j w_kj clamp(t_j - p_k, -kappa, kappa) /
+    kappa``, computed with the loss and attached as ``loss + sum_k (p_k - stop_grad(p_k)) *
+    grad_k`` (autograd would add a backward pass as long as the forward). Sums are taken in
+    float64 so that differences of prefix sums keep float32 accuracy. Compiled updates
     (``torch.compiler.is_compiling()``) use the ``O(M M')`` form instead, which inductor fuses
     (:func:`_pairwise_quantile_huber`); both agree to float rounding.
     """
     kappa = float(kappa)
     if torch.compiler.is_compiling():
         return _pairwise_quantile_huber(pred, target.detach(), taus, kappa)
-    t = sort_last(target.detach()).contiguous()
-    m_t = t.shape[-1]
-    t64 = t.double()
-    zero = t64.new_zeros((*t.shape[:-1], 1))
-    c1 = torch.cat([zero, t64.cumsum(-1)], dim=-1)  # [..., M'+1] prefix sums of t
-    c2 = torch.cat([zero, t64.square().cumsum(-1)], dim=-1)  # ... and of t^2
-    pc = pred.contiguous()
-    i_lo = torch.searchsorted(t, pc - kappa)  # count of t < p - kappa
-    i_mid = torch.searchsorted(t, pc)  # count of t < p  (u < 0)
-    i_hi = torch.searchsorted(t, pc + kappa, right=True)  # count of t <= p + kappa
-    c1_lo, c1_mid, c1_hi = c1.gather(-1, i_lo), c1.gather(-1, i_mid), c1.gather(-1, i_hi)
-    c2_lo, c2_mid, c2_hi = c2.gather(-1, i_lo), c2.gather(-1, i_mid), c2.gather(-1, i_hi)
-    n_a, n_b = i_lo.double(), (i_mid - i_lo).double()
-    n_c, n_d = (i_hi - i_mid).double(), (m_t - i_hi).double()
-    s1_b, s2_b = c1_mid - c1_lo, c2_mid - c2_lo
-    s1_c, s2_c = c1_hi - c1_mid, c2_hi - c2_mid
-    s1_d = c1[..., -1:] - c1_hi
-    p = pred.double()
-    above = taus.double()
-    below = 1.0 - above
-    huber_a = kappa * (n_a * (p - 0.5 * kappa) - c1_lo)
-    huber_b = 0.5 * (s2_b - 2.0 * p * s1_b + n_b * p.square())
-    huber_c = 0.5 * (s2_c - 2.0 * p * s1_c + n_c * p.square())
-    huber_d = kappa * (s1_d - n_d * (p + 0.5 * kappa))
-    loss = (below * (huber_a + huber_b) + above * (huber_c + huber_d)).sum(-1)
-    return (loss / (m_t * kappa)).to(pred.dtype)
+    with torch.no_grad():
+        t = sort_last(target.detach()).contiguous()
+        m_t = t.shape[-1]
+        t64 = t.double()
+        zero = t64.new_zeros((*t.shape[:-1], 1))
+        c1 = torch.cat([zero, t64.cumsum(-1)], dim=-1)  # [..., M'+1] prefix sums of t
+        c2 = torch.cat([zero, t64.square().cumsum(-1)], dim=-1)  # ... and of t^2
+        pc = pred.detach().contiguous()
+        i_lo = torch.searchsorted(t, pc - kappa)  # count of t < p - kappa
+        i_mid = torch.searchsorted(t, pc)  # count of t < p  (u < 0)
+        i_hi = torch.searchsorted(t, pc + kappa, right=True)  # count of t <= p + kappa
+        c1_lo, c1_mid, c1_hi = c1.gather(-1, i_lo), c1.gather(-1, i_mid), c1.gather(-1, i_hi)
+        c2_lo, c2_mid, c2_hi = c2.gather(-1, i_lo), c2.gather(-1, i_mid), c2.gather(-1, i_hi)
+        k_lo, k_mid, k_hi = i_lo.double(), i_mid.double(), i_hi.double()
+        n_b, n_c, n_d = k_mid - k_lo, k_hi - k_mid, m_t - k_hi  # n_a is k_lo
+        s1_b, s1_c, s1_d = c1_mid - c1_lo, c1_hi - c1_mid, c1[..., -1:] - c1_hi
+        above = taus.double()  # each run's weight: 1 - tau below p, tau above: a lerp
+        # Twice the four runs' losses summed is one quadratic in each prediction p,
+        # quad p^2 - 2 lin p + const, whose coefficients mix the runs below and above p.
+        quad = torch.lerp(n_b, n_c, above)
+        # below p: s1_b - kappa n_a; above: s1_c + kappa n_d
+        lin = torch.lerp(s1_b.sub_(k_lo, alpha=kappa), s1_c.add_(n_d, alpha=kappa), above)
+        const = torch.lerp(
+            (c2_mid - c2_lo).add_(c1_lo, alpha=-2.0 * kappa).add_(k_lo, alpha=-kappa * kappa),
+            (c2_hi - c2_mid).add_(s1_d, alpha=2.0 * kappa).add_(n_d, alpha=-kappa * kappa),
+            above,
+        )
+        p = pc.double()
+        quad_p = quad.mul_(p)
+        scale = 0.5 / (m_t * kappa)
+        loss = ((quad_p - 2.0 * lin).mul_(p).add_(const).sum(-1) * scale).to(pred.dtype)
+        grad = (quad_p.sub_(lin).mul_(2.0 * scale)).to(pred.dtype)
+    return loss + ((pred - pc) * grad).sum(-1)
 
 
 def _pairwise_quantile_huber(
