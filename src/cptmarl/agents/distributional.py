@@ -125,12 +125,11 @@ def _pairwise_quantile_huber(
     """
     p = pred.detach()
     u = target.unsqueeze(-2) - p.unsqueeze(-1)  # [..., M, M']
-    c = u.clamp(-kappa, kappa)
-    tau = taus.unsqueeze(-1)
-    weighted = torch.where(u < 0, 1.0 - tau, tau) * c  # |tau - 1{u < 0}| clamp(u)
-    # Huber(u) = c (u - c / 2): u^2 / 2 where |u| <= kappa, kappa (|u| - kappa / 2) beyond
-    loss = (weighted * (u - 0.5 * c)).mean(-1)  # [..., M]
-    grad = -weighted.mean(-1)
+    a = u.abs()
+    huber = torch.where(a <= kappa, 0.5 * u.square(), kappa * (a - 0.5 * kappa))
+    weight = (taus.unsqueeze(-1) - (u < 0).to(u.dtype)).abs()
+    loss = (weight * huber).mean(-1)  # [..., M]
+    grad = -(weight * u.clamp(-kappa, kappa)).mean(-1)
     return (loss + (pred - p) * grad).sum(-1) / kappa
 
 
