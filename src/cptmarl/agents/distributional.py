@@ -121,7 +121,10 @@ def _pairwise_quantile_huber(
     reductions of the same pairs, which inductor computes in one loop; returned as
     ``loss + sum_k (p_k - stop_grad(p_k)) * grad_k``, whose value is the loss and whose
     gradient is ``grad``. Autograd through the pairs would take a second loop over them (in
-    the casino's compiled update, 64 atoms, the pairs took a third of its time).
+    the casino's compiled update, 64 atoms, the pairs took a third of its time). The Huber term
+    and the clamp stay separate expressions: written through one shared product, the loss ran
+    faster compiled alone, but inside the update inductor stored that product for all the
+    pairs and reduced it in a second loop (docs/learner.md).
     """
     p = pred.detach()
     u = target.unsqueeze(-2) - p.unsqueeze(-1)  # [..., M, M']
