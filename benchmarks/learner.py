@@ -22,7 +22,13 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import best_of, record_matmuls, replay_seconds  # noqa: E402
+from gemm_replay import (  # noqa: E402
+    best_of,
+    interleaved_rounds,
+    paired_ratio,
+    record_matmuls,
+    replay_pass,
+)
 from loop_maddpg import LoopMADDPG  # noqa: E402
 from machine import cpu_model  # noqa: E402
 
@@ -87,6 +93,9 @@ LIMIT_ARMS = (
     ("distributional, mixture of 8", "distributional", {"distribution": "mixture"}, True),
 )
 
+#: Interleaved rounds per arm of the ratio table and of the matmul-limit table
+RATIO_ROUNDS, LIMIT_ROUNDS = 6, 5
+
 #: The distributional arms of the ratio table against a cpt update: (label, LearnerSpec fields)
 DISTRIBUTIONAL_ARMS = (
     ("quantile (64 atoms)", {}),
@@ -95,8 +104,9 @@ DISTRIBUTIONAL_ARMS = (
 
 
 def ratio_rows(batches: tuple[int, ...], threads: tuple[int, ...], repeats: int) -> list[str]:
-    """Distributional updates against a cpt update (TK92, 1 seed), eager and compiled, best of
-    interleaved rounds so that the machine's drift hits every arm alike."""
+    """Distributional updates against a cpt update (TK92, 1 seed), eager and compiled, in
+    interleaved rounds so that the machine's drift hits every arm alike: the best rounds and
+    the median of the rounds' paired ratios, which the target is judged on."""
     rows = []
     for n_threads in threads:
         torch.set_num_threads(n_threads)
@@ -106,17 +116,18 @@ def ratio_rows(batches: tuple[int, ...], threads: tuple[int, ...], repeats: int)
                 arms = {"cpt": make_learner(1, "cpt", compile=compile)}
                 for label, kw in DISTRIBUTIONAL_ARMS:
                     arms[label] = make_learner(1, "distributional", compile=compile, **kw)
-                best = {k: float("inf") for k in arms}
-                for _ in range(3):
-                    for k, lrn in arms.items():
-                        t = best_of(lambda lrn=lrn, b=batch: lrn.update(b), repeats, rounds=2)
-                        best[k] = min(best[k], t)
+                fns = [lambda lrn=lrn, b=batch: lrn.update(b) for lrn in arms.values()]
+                rounds = dict(
+                    zip(arms, interleaved_rounds(fns, repeats, RATIO_ROUNDS), strict=True)
+                )
+                cpt = rounds["cpt"]
                 for label, _ in DISTRIBUTIONAL_ARMS:
-                    ratio = best[label] / best["cpt"]
+                    best = min(rounds[label]) / min(cpt)
+                    paired = paired_ratio(rounds[label], cpt)
                     rows.append(
                         f"| {label} | {B} | {n_threads} | {'compiled' if compile else 'eager'} "
-                        f"| {best['cpt'] * 1e3:.2f} | {best[label] * 1e3:.2f} | {ratio:.2f}x | "
-                        f"{'met' if ratio <= 1.5 else 'missed'} |"
+                        f"| {min(cpt) * 1e3:.2f} | {min(rounds[label]) * 1e3:.2f} | {best:.2f}x "
+                        f"| {paired:.2f}x | {'met' if paired <= 1.5 else 'missed'} |"
                     )
                     print(rows[-1], flush=True)
     return rows
@@ -188,11 +199,13 @@ def lever_rows(B: int, repeats: int) -> list[str]:
     return rows
 
 
-def matmul_limit_rows(B: int, repeats: int, times: dict[str, float]) -> list[str]:
+def matmul_limit_rows(B: int, repeats: int) -> list[str]:
     """Per arm: the update's time, its matmuls' time alone, their ratio, op count and GFLOP/s.
 
-    A ``compile: true`` row reuses its eager arm's matmuls: the same GEMMs, which inductor
-    calls as external kernels that a dispatch mode cannot see."""
+    The update and its matmuls' replay are timed in interleaved rounds: the best rounds, and
+    the median of the rounds' paired ratios, which the target is judged on. A ``compile: true``
+    row reuses its eager arm's matmuls: the same GEMMs, which inductor calls as external
+    kernels that a dispatch mode cannot see."""
     rows = []
     for label, variant, kw, compiled_row in LIMIT_ARMS:
         learner = make_learner(1, variant, **kw)
@@ -200,7 +213,6 @@ def matmul_limit_rows(B: int, repeats: int, times: dict[str, float]) -> list[str
         for _ in range(5):  # Adam's state exists before recording
             learner.update(batch)
         calls, n_ops = record_matmuls(lambda learner=learner, batch=batch: learner.update(batch))
-        gemm = replay_seconds(calls, repeats=4 * repeats)
         gflop = sum(c.flops for c in calls) / 1e9
         arms = [(label, learner, f"{len(calls)} / {n_ops}")]
         if compiled_row:
@@ -208,13 +220,15 @@ def matmul_limit_rows(B: int, repeats: int, times: dict[str, float]) -> list[str
             for _ in range(5):  # the first call compiles
                 comp.update(batch)
             arms.append((f"{label}, compile: true", comp, f"{len(calls)} / one graph"))
-        for name, lrn, ops in arms:
-            update = best_of(lambda lrn=lrn, batch=batch: lrn.update(batch), repeats)
-            times[name] = update
+        fns = [lambda lrn=lrn, batch=batch: lrn.update(batch) for _, lrn, _ in arms]
+        *updates, gemm = interleaved_rounds([*fns, replay_pass(calls)], repeats, LIMIT_ROUNDS)
+        for (name, _, ops), update in zip(arms, updates, strict=True):
+            paired = paired_ratio(update, gemm)
             rows.append(
-                f"| {name} | {torch.get_num_threads()} | {update * 1e3:.2f} | "
-                f"{gemm * 1e3:.2f} | {update / gemm:.2f}x | {ops} | {gflop:.3f} | "
-                f"{gflop / gemm:.0f} | {'met' if update / gemm <= 1.5 else 'missed'} |"
+                f"| {name} | {torch.get_num_threads()} | {min(update) * 1e3:.2f} | "
+                f"{min(gemm) * 1e3:.2f} | {min(update) / min(gemm):.2f}x | {paired:.2f}x | "
+                f"{ops} | {gflop:.3f} | {gflop / min(gemm):.0f} | "
+                f"{'met' if paired <= 1.5 else 'missed'} |"
             )
             print(rows[-1], flush=True)
     return rows
@@ -305,11 +319,14 @@ def main() -> None:
         "",
         "One seed, TK92 agents, the critic on its own observation and action; each side "
         "eager or each compiled (`compile: true`, what `compile: auto` gives runs of "
-        "enough updates). Best of 3 interleaved rounds. Target: <= 1.5x.",
+        f"enough updates). {RATIO_ROUNDS} interleaved rounds per arm: the best rounds' times "
+        "and their ratio, and the median of the rounds' paired ratios (each round's "
+        "distributional time over the cpt time of the same round), which moves least with "
+        "the host's drift. Target: paired ratio <= 1.5x.",
         "",
         "| distributional | batch | torch threads | updates | cpt (ms) | distributional (ms) "
-        "| distributional / cpt | target |",
-        "|---|---|---|---|---|---|---|---|",
+        "| best / best | paired | target |",
+        "|---|---|---|---|---|---|---|---|---|",
         *ratio_rows((128, 1024), tuple(sorted({1, args.threads})), args.repeats),
     ]
     torch.set_num_threads(args.threads)
@@ -319,15 +336,17 @@ def main() -> None:
         "",
         "The GEMMs of one update (forward and backward) are recorded from the update itself "
         "and replayed alone on random inputs of the same layout (`benchmarks/gemm_replay.py`); "
-        "both sides are the best of 5 rounds. Target: update <= 1.5x its matmuls.",
+        f"the update and the replay take {LIMIT_ROUNDS} rounds in turn: the best rounds' "
+        "times and their ratio, and the median of the rounds' paired ratios. Target: paired "
+        "ratio <= 1.5x (update <= 1.5x its matmuls).",
         "",
-        "| arm | torch threads | update (ms) | matmuls alone (ms) | update / matmuls | "
+        "| arm | torch threads | update (ms) | matmuls alone (ms) | best / best | paired | "
         "matmuls / aten ops per update | GFLOP per update | matmul GFLOP/s | target |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for threads in sorted({1, args.threads}):
         torch.set_num_threads(threads)
-        lines += matmul_limit_rows(128, args.repeats, {})
+        lines += matmul_limit_rows(128, args.repeats)
     lines += [
         "",
         "## Levers (cpt update, batch 128, 1 seed, 1 and 2 torch threads)",

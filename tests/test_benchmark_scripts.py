@@ -92,6 +92,17 @@ def test_interleaved_best_of_takes_the_rounds_in_turn():
     assert order[20:] == ["a", "a", "b", "b"] * 3
 
 
+def test_paired_ratio_is_the_median_of_the_rounds_ratios():
+    gemm_replay = _benchmark("gemm_replay")
+    rounds = gemm_replay.interleaved_rounds([lambda: None, lambda: sum(range(2000))], 5, 4)
+    assert [len(r) for r in rounds] == [4, 4]
+    # a slow round on both sides leaves the paired ratio alone; best / best would mix rounds
+    num, den = [2.0, 20.0, 2.2, 2.4], [1.0, 10.0, 2.0, 1.0]
+    assert gemm_replay.paired_ratio(num, den) == 2.0  # median of 2, 2, 1.1, 2.4
+    with pytest.raises(ValueError):
+        gemm_replay.paired_ratio([1.0], [1.0, 2.0])
+
+
 def test_gemm_signature_groups_runs_with_the_same_matmuls():
     pp, record_matmuls = _paper_profile(), _benchmark("gemm_replay").record_matmuls
     x, y = torch.randn(3, 4), torch.randn(3, 5)
