@@ -2,7 +2,7 @@
 
 :func:`record_matmuls` runs a function once under a dispatch mode that sees every aten op,
 backward included, and keeps the matrix products (``mm``, ``addmm``, ``bmm``, ``baddbmm``) with
-their input shapes and strides. :func:`replay_seconds` times the same products on fresh random
+their input shapes and strides. :func:`replay_pass` repeats the same products on fresh random
 inputs laid out the same way (a transposed operand stays transposed), with nothing else between
 them. The ratio of the code's time to that is how far it is from its matmul limit.
 """
@@ -93,11 +93,6 @@ def replay_pass(calls: list[MatmulCall]) -> Callable[[], None]:
             op(*args, **kwargs)
 
     return one_pass
-
-
-def replay_seconds(calls: list[MatmulCall], repeats: int = 200, rounds: int = 5) -> float:
-    """Seconds one pass over ``calls`` takes on random inputs of the same layout (best round)."""
-    return best_of(replay_pass(calls), repeats, rounds)
 
 
 def interleaved_rounds(
