@@ -147,12 +147,16 @@ def main() -> None:
             f"{r['run_updates']} |"
         )
     cold = [r["break_even"] for r in rows if r["cache"] == "cold"]
+    above = sum(b > COMPILE_MIN_UPDATES for b in cold)
     lines += [
         "",
         f"- Largest cold break-even: {max(cold):.0f} updates. `compile: auto` compiles runs of "
-        f"at least {COMPILE_MIN_UPDATES} updates "
-        f"({'above' if max(cold) <= COMPILE_MIN_UPDATES else 'BELOW'} every cold break-even "
-        "here).",
+        f"at least {COMPILE_MIN_UPDATES} updates: "
+        + (
+            "above every cold break-even here."
+            if not above
+            else f"below {above} of the {len(cold)} cold break-evens here."
+        ),
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
