@@ -20,8 +20,10 @@ num_envs: 64
 steps_per_iteration: 4
 updates_per_iteration: 50
 batch_size: 256
-# one compiled graph per update: 5000 updates repay its compile (break-even 1300-1700 with an
-# empty inductor cache, benchmarks/results/compile.md; compile: auto starts at 8000)
+# one compiled graph per update; compile: auto would train these 5000 updates eagerly, as it
+# starts at 8000. benchmarks/results/compile.md: break-even 6200 updates with an empty inductor
+# cache (1300-1700 on an earlier host), 700 with a warm one. theory-casino-cpt and -neutral share
+# their shapes, so in a reproduction the second finds the cache warm and the pair gains.
 compile: true
 buffer_size: 20000
 hidden: [64, 64]

@@ -19,8 +19,9 @@ num_envs: 64
 steps_per_iteration: 4
 updates_per_iteration: 50
 batch_size: 256
-# one compiled graph per update: 5000 updates repay its compile (break-even 1300-1700 with an
-# empty inductor cache, benchmarks/results/compile.md; compile: auto starts at 8000)
+# one compiled graph per update: 5000 updates repay its compile (benchmarks/results/compile.md:
+# break-even 2700 updates with an empty inductor cache, 270 with a warm one; 1300-1700 cold on an
+# earlier host); compile: auto would train 5000 updates eagerly, as it starts at 8000
 compile: true
 buffer_size: 20000
 lr_actor: 1.0e-4
