@@ -20,10 +20,10 @@ num_envs: 64
 steps_per_iteration: 4
 updates_per_iteration: 50
 batch_size: 256
-# one compiled graph per update; compile: auto would train these 5000 updates eagerly, as it
-# starts at 8000. benchmarks/results/compile.md: break-even 6200 updates with an empty inductor
-# cache (1300-1700 on an earlier host), 700 with a warm one. theory-casino-cpt and -neutral share
-# their shapes, so in a reproduction the second finds the cache warm and the pair gains.
+# one compiled graph per update, though compile: auto (from 8000 updates) would train these
+# 5000 eagerly. benchmarks/results/compile.md, 5 seeds: break-even 6200 updates with an empty
+# inductor cache (1300-1700 on an earlier host), so a first run loses a few seconds; 700 with a
+# warm one (a rerun of this preset), which repays the compile several times over.
 compile: true
 buffer_size: 20000
 hidden: [64, 64]
