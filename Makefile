@@ -80,14 +80,17 @@ bench-gpu: $(STAMP)
 PEERS ?= ../shared/peers/run.sh
 # COMPILE=1 (default): cptmarl with --compile, its fastest setting; COMPILE=0: eager updates
 COMPILE ?= 1
+# interleaved rounds of every system (the script's default, 2); each system's best round counts,
+# so more rounds make the ratios move less with the host's speed
+PEERS_ROUNDS ?= 2
 PEERS_OUT = benchmarks/results/$(if $(filter 0,$(COMPILE)),peers-eager,peers).md
 PEERS_PY = $(if $(filter 0,$(COMPILE)),$(CURDIR)/$(BIN)/python,$(CURDIR)/benchmarks/cptmarl_compiled.sh)
 bench-peers: $(STAMP)
 	@test -f $(PEERS) || { echo "bench-peers needs the peers script at $(PEERS) (set PEERS=...)"; exit 2; }
 	{ echo '# cptmarl vs peers'; echo; \
-	  echo 'Command: `make bench-peers COMPILE=$(COMPILE)` (THREADS="1 2" $(PEERS); cptmarl $(if $(filter 0,$(COMPILE)),with eager updates,with --compile))'; \
+	  echo 'Command: `make bench-peers COMPILE=$(COMPILE) PEERS_ROUNDS=$(PEERS_ROUNDS)` (THREADS="1 2" $(PEERS) 15 $(PEERS_ROUNDS); cptmarl $(if $(filter 0,$(COMPILE)),with eager updates,with --compile))'; \
 	  echo "Machine: $$(nproc) cores, $$(date -u +%Y-%m-%d)"; echo; \
-	  THREADS="1 2" CPT_PY=$(PEERS_PY) bash $(PEERS) 2>/dev/null | grep -v '^round'; } \
+	  THREADS="1 2" CPT_PY=$(PEERS_PY) bash $(PEERS) 15 $(PEERS_ROUNDS) 2>/dev/null | grep -v '^round'; } \
 	  > $(PEERS_OUT).tmp
 	$(BIN)/python benchmarks/peers_one_thread.py < $(PEERS_OUT).tmp > $(PEERS_OUT).one-thread
 	cat $(PEERS_OUT).one-thread >> $(PEERS_OUT).tmp
