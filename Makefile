@@ -87,6 +87,8 @@ PEERS_OUT = benchmarks/results/$(if $(filter 0,$(COMPILE)),peers-eager,peers).md
 PEERS_PY = $(if $(filter 0,$(COMPILE)),$(CURDIR)/$(BIN)/python,$(CURDIR)/benchmarks/cptmarl_compiled.sh)
 bench-peers: $(STAMP)
 	@test -f $(PEERS) || { echo "bench-peers needs the peers script at $(PEERS) (set PEERS=...)"; exit 2; }
+	@# the script summarises every run folder it finds: an earlier call's with more rounds too
+	rm -rf "$${PEERS_DIR:-$${TMPDIR:-/tmp}/cptmarl-peers}/runs"
 	{ echo '# cptmarl vs peers'; echo; \
 	  echo 'Command: `make bench-peers COMPILE=$(COMPILE) PEERS_ROUNDS=$(PEERS_ROUNDS)` (THREADS="1 2" $(PEERS) 15 $(PEERS_ROUNDS); cptmarl $(if $(filter 0,$(COMPILE)),with eager updates,with --compile))'; \
 	  echo "Machine: $$(nproc) cores, $$(date -u +%Y-%m-%d)"; echo; \
