@@ -80,9 +80,10 @@ bench-gpu: $(STAMP)
 PEERS ?= ../shared/peers/run.sh
 # COMPILE=1 (default): cptmarl with --compile, its fastest setting; COMPILE=0: eager updates
 COMPILE ?= 1
-# interleaved rounds of every system (the script's default, 2); each system's best round counts,
-# so more rounds make the ratios move less with the host's speed
-PEERS_ROUNDS ?= 2
+# interleaved rounds of every system; each system's best round counts. 4, not the script's 2:
+# one system's time moves by up to 1.6x from round to round with the host, and 2-round calls
+# gave 4.1-5.5x the tutorial where the 4-round one gave 6.07x (benchmarks/results/peers.md)
+PEERS_ROUNDS ?= 4
 PEERS_OUT = benchmarks/results/$(if $(filter 0,$(COMPILE)),peers-eager,peers).md
 PEERS_PY = $(if $(filter 0,$(COMPILE)),$(CURDIR)/$(BIN)/python,$(CURDIR)/benchmarks/cptmarl_compiled.sh)
 bench-peers: $(STAMP)
