@@ -24,9 +24,10 @@ def churn(rounds):
 
 kept = keep_freed_memory()
 churn(5)  # the heap grows to its working size
-before = resource.getrusage(resource.RUSAGE_THREAD).ru_minflt
+faults = lambda: resource.getrusage(resource.RUSAGE_THREAD).ru_minflt
+before = faults()
 churn(20)
-print(json.dumps({"kept": kept, "faults": resource.getrusage(resource.RUSAGE_THREAD).ru_minflt - before}))
+print(json.dumps({"kept": kept, "faults": faults() - before}))
 """
 
 
