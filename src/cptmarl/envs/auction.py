@@ -32,7 +32,7 @@ from cptmarl.envs._util import (
     require_float,
     require_int,
 )
-from cptmarl.envs.base import Obs, StepResult, check_actions
+from cptmarl.envs.base import ActionGrid, Obs, StepResult, check_actions
 from cptmarl.errors import UserError
 
 AUCTION_MODES = ("competitive", "cooperative")
@@ -152,6 +152,33 @@ class FirstPriceAuctionEnv:
             return bid_to_action((slope * v_max * obs[..., :1]).clamp(0.0, v_max), v_max)
 
         return bid
+
+    # -- grid verification (cptmarl verify) ------------------------------------------------------
+    def verify_grid(self, agent: int, n_obs: int = 100, n_actions: int = 201) -> ActionGrid:
+        """Bidder ``agent``'s values at the midpoints of ``n_obs`` equal bins of [0, v_max]
+        (the midpoint rule for U(0, v_max)) and ``n_actions`` bids evenly spaced on [0, v_max]
+        (endpoints included: with the default 201, a step of v_max / 200)."""
+        require_int("n_obs", n_obs, 1)
+        require_int("n_actions", n_actions, 2)
+        values = (torch.arange(n_obs, dtype=torch.float64) + 0.5) * (self.v_max / n_obs)
+        bids = torch.linspace(0.0, self.v_max, n_actions, dtype=torch.float64)
+        return ActionGrid(
+            observations=(values / self.v_max).float().unsqueeze(1),
+            weights=torch.full((n_obs,), 1.0 / n_obs, dtype=torch.float64),
+            actions=bid_to_action(bids, self.v_max).float().unsqueeze(1),
+            obs_label="value",
+            obs_values=values,
+            action_label="bid",
+            action_values=bids,
+        )
+
+    def condition(self, agent: int, obs: torch.Tensor) -> Obs:
+        """Set bidder ``agent``'s value in every copy to ``obs[:, 0] * v_max`` (draws nothing)."""
+        if tuple(obs.shape) != (self.num_envs, 1):
+            raise ValueError(f"condition: obs must be [{self.num_envs}, 1], got {tuple(obs.shape)}")
+        self.values = self.values.clone()
+        self.values[:, agent] = obs[:, 0].to(self.values) * self.v_max
+        return self._obs()
 
     # -- randomness ---------------------------------------------------------------------------
     def _draw(self) -> torch.Tensor:

@@ -32,10 +32,22 @@ critic targets are then the rewards alone (the next state's value would be multi
 the target networks are not evaluated. Envs without the attribute are not one-shot
 (:func:`is_one_shot`); training stops with a one-line error if an env that declares it returns
 ``terminated`` False.
+
+Optional: **grid verification** (``cptmarl verify --method grid``). A one-shot env in which each
+agent acts once on one private observation can declare two methods:
+
+* ``verify_grid(agent) -> ActionGrid``: a grid of the agent's observations with their
+  probabilities (a quadrature of the observation distribution) and a grid of candidate actions;
+* ``condition(agent, obs) -> Obs``: called right after ``reset``, sets the agent's observation
+  in every copy to the rows of ``obs`` (``[num_envs, obs_dims[agent]]``) and returns the
+  observations of all agents. It must not draw from the env's generator, so that a ``reset``
+  with the same seed followed by the same ``condition`` replays the same randomness (the
+  verifier scores every candidate action on common random numbers).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import torch
@@ -67,6 +79,46 @@ class MultiAgentEnv(Protocol):
         Returns ``(obs, rewards, terminated, truncated, info)`` with ``info["final_obs"]``.
         """
         ...
+
+
+@dataclass(frozen=True)
+class ActionGrid:
+    """What a grid best response searches for one agent (see the module docstring).
+
+    observations: ``[K, obs_dim]`` float32, the agent's observations to condition on.
+    weights: ``[K]`` float64, their probabilities (sum 1): the quadrature weights of the
+        observation distribution, for ex-ante means.
+    actions: ``[J, action_dim]`` float32 candidate actions in [-1, 1].
+    obs_label, obs_values: a name and ``[K]`` readable values of the observations (e.g.
+        ``"value"`` and the private values 0.5 ... 99.5), for reports.
+    action_label, action_values: the same for the actions (e.g. ``"bid"``), ``[J]``.
+    """
+
+    observations: torch.Tensor
+    weights: torch.Tensor
+    actions: torch.Tensor
+    obs_label: str
+    obs_values: torch.Tensor
+    action_label: str
+    action_values: torch.Tensor
+
+    def __post_init__(self) -> None:
+        K, J = self.observations.shape[0], self.actions.shape[0]
+        if self.weights.shape != (K,) or self.obs_values.shape != (K,):
+            raise ValueError("ActionGrid: weights and obs_values need one entry per observation")
+        if self.action_values.shape != (J,):
+            raise ValueError("ActionGrid: action_values need one entry per action")
+        if abs(float(self.weights.sum()) - 1.0) > 1e-9 or bool((self.weights < 0).any()):
+            raise ValueError("ActionGrid: weights must be >= 0 and sum to 1")
+
+
+def has_action_grid(env: Any) -> bool:
+    """Whether ``env`` supports grid verification (one-shot, ``verify_grid`` and ``condition``)."""
+    return (
+        is_one_shot(env)
+        and callable(getattr(env, "verify_grid", None))
+        and callable(getattr(env, "condition", None))
+    )
 
 
 def check_actions(env: MultiAgentEnv, actions: Obs) -> None:

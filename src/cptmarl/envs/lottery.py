@@ -41,7 +41,7 @@ from cptmarl.envs._util import (
     make_generator,
     parse_device,
 )
-from cptmarl.envs.base import Obs, StepResult, check_actions
+from cptmarl.envs.base import ActionGrid, Obs, StepResult, check_actions
 from cptmarl.errors import UserError
 
 
@@ -232,6 +232,27 @@ class LotteryEnv:
         if seed is not None:
             self.seed = check_seed(seed)
             self.generator.manual_seed(self.seed)
+        return self._obs()
+
+    # -- grid verification (cptmarl verify) ------------------------------------------------------
+    def verify_grid(self, agent: int, n_obs: int = 1, n_actions: int = 201) -> ActionGrid:
+        """Agent ``agent`` has one observation (its case) and ``n_actions`` exposures evenly
+        spaced on [0, 1] (``n_obs`` is ignored: there is nothing else to condition on)."""
+        if isinstance(n_actions, bool) or not isinstance(n_actions, int) or n_actions < 2:
+            raise UserError(f"n_actions must be an integer >= 2, got {n_actions!r}")
+        theta = torch.linspace(0.0, 1.0, n_actions, dtype=torch.float64)
+        return ActionGrid(
+            observations=self._obs_rows[agent][:1].cpu(),
+            weights=torch.ones(1, dtype=torch.float64),
+            actions=exposure_to_action(theta).float().unsqueeze(1),
+            obs_label="case",
+            obs_values=torch.tensor([float(agent)], dtype=torch.float64),
+            action_label="exposure",
+            action_values=theta,
+        )
+
+    def condition(self, agent: int, obs: torch.Tensor) -> Obs:
+        """Every copy shows agent ``agent`` its one case already: nothing to set."""
         return self._obs()
 
     def step(self, actions: Obs) -> StepResult:

@@ -81,7 +81,7 @@ def _fitted_params(entry: Mapping[str, Any], where: str):
 
 
 #: Fixed policies that any env supports; envs add their own (``env.fixed_policy``).
-CHECKPOINT_POLICY_KEYS = ("checkpoint", "agent", "seed")
+CHECKPOINT_POLICY_KEYS = ("checkpoint", "agent", "seed", "seeds")
 
 
 def parse_policy(entry: Mapping[str, Any], where: str) -> Any:
@@ -99,10 +99,14 @@ def parse_policy(entry: Mapping[str, Any], where: str) -> Any:
         return spec
     if isinstance(spec, Mapping) and "checkpoint" in spec:
         unknown = set(spec) - set(CHECKPOINT_POLICY_KEYS)
-        if unknown or "agent" not in spec:
+        if unknown or "agent" not in spec or ("seed" in spec and "seeds" in spec):
             raise UserError(
                 f"{where}: a checkpoint policy is {{checkpoint: RUN_DIR, agent: NAME}} "
-                f"(optional seed), got {dict(spec)!r}"
+                f"(optional seed, or seeds: one per training seed), got {dict(spec)!r}"
+            )
+        if "seeds" in spec and not (isinstance(spec["seeds"], list) and spec["seeds"]):
+            raise UserError(
+                f"{where}: seeds must be a list of the run's seeds, got {spec['seeds']!r}"
             )
         return dict(spec)
     if isinstance(spec, Mapping) and len(spec) == 1 and isinstance(next(iter(spec)), str):

@@ -18,6 +18,28 @@ _EVAL = 11  # randomness stream of evaluation episodes (apart from training's)
 MAX_EPISODES = 1_000_000
 
 
+def load_trained(run_dir: Path) -> tuple[Any, Any, dict[str, Any]]:
+    """A run's config, a freshly built [`Setup`][cptmarl.training.runner.Setup] whose learner
+    holds the run's latest policy, and that policy checkpoint; one-line errors for a directory
+    that is not a run, has no policy, or whose policy does not fit its config."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file():
+        raise UserError(f"{str(run_dir)!r} is not a run directory (no config.yaml)")
+    config = load_config(run_dir / "config.yaml")
+    setup = build(config)
+    policy_path = latest_policy(run_dir)
+    policy = load_checkpoint(policy_path, setup.device)
+    try:
+        setup.learner.actor.load_state_dict(policy["actor"])
+    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise UserError(
+            f"checkpoint {str(policy_path)!r} does not fit the run's config.yaml ({first}); "
+            "was config.yaml edited? Restore it or train the run again"
+        ) from None
+    return config, setup, policy
+
+
 @torch.no_grad()
 def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) -> dict[str, Any]:
     """Play ``episodes`` noise-free episodes per seed with the run's latest policy.
@@ -35,19 +57,8 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
         raise UserError(f"episodes must be in [1, {MAX_EPISODES}], got {episodes}")
     if render_dir is not None and Path(render_dir).exists() and not Path(render_dir).is_dir():
         raise UserError(f"--render {str(render_dir)!r} is a file, not a directory")
-    config = load_config(run_dir / "config.yaml")
-    setup = build(config)
-    policy_path = latest_policy(run_dir)
-    policy = load_checkpoint(policy_path, setup.device)
+    config, setup, policy = load_trained(run_dir)
     learner = setup.learner
-    try:
-        learner.actor.load_state_dict(policy["actor"])
-    except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-        raise UserError(
-            f"checkpoint {str(policy_path)!r} does not fit the run's config.yaml ({first}); "
-            "was config.yaml edited? Restore it or train the run again"
-        ) from None
     if render_dir is not None and not hasattr(setup.envs[0], "save_png"):
         raise UserError(f"--render: env {config.env!r} cannot draw frames (tag and spread can)")
     eval_seeds = [derive_seed(s, _EVAL) for s in config.seeds]

@@ -3,7 +3,8 @@
 A named policy (``bne``, ``{linear: SLOPE}``) comes from the env (``env.fixed_policy(agent,
 spec)``, e.g. the auction's Bayes-Nash bidder); ``{checkpoint: RUN_DIR, agent: NAME}`` replays
 the actor of agent NAME of another run (its first seed unless ``seed`` is given), for any env
-whose observation and action sizes match.
+whose observation and action sizes match; with ``seeds: [s_0, s_1, ...]`` instead, training
+seed ``k`` faces that run's seed ``s_k`` (one entry per training seed).
 
 Each callable maps the learner's padded observations ``[..., D]`` to padded actions ``[..., A]``.
 """
@@ -73,9 +74,11 @@ def checkpoint_policy(
         raise UserError(f"{where} has no agent {agent!r}; its agents: {', '.join(names)}")
     if agent not in owners:
         raise UserError(f"{where}: agent {agent!r} follows a fixed policy there; it has no actor")
-    seed = spec.get("seed", seeds[0])
-    if seed not in seeds:
-        raise UserError(f"{where} has no seed {seed!r}; its seeds: {seeds}")
+    # ``seeds``: one of the run's seeds per training seed (stacked seed k follows seeds[k])
+    wanted = list(spec["seeds"]) if "seeds" in spec else [spec.get("seed", seeds[0])]
+    for seed in wanted:
+        if seed not in seeds:
+            raise UserError(f"{where} has no seed {seed!r}; its seeds: {seeds}")
     i = names.index(agent)
     src_obs, src_act = int(state["obs_dims"][i]), int(state["action_dims"][i])
     if (src_obs, src_act) != (obs_dim, action_dim):
@@ -83,17 +86,22 @@ def checkpoint_policy(
             f"{where}: agent {agent!r} observes {src_obs} and acts with {src_act} numbers, "
             f"but this env's agent needs {obs_dim} and {action_dim}"
         )
-    group = seeds.index(seed) * len(owners) + owners.index(agent)
+    groups = [seeds.index(s) * len(owners) + owners.index(agent) for s in wanted]
     actor = state["actor"]
     layers = sum(1 for k in actor if k.startswith("weights."))
     in_dim, out_dim = actor["weights.0"].shape[1], actor[f"weights.{layers - 1}"].shape[2]
-    net = StackedMLP(1, in_dim, tuple(state["config"]["hidden"]), out_dim, True, None, device)
-    net.load_state_dict({k: v[group : group + 1] for k, v in actor.items()})
+    G = len(groups)
+    net = StackedMLP(G, in_dim, tuple(state["config"]["hidden"]), out_dim, True, None, device)
+    net.load_state_dict({k: v[groups] for k, v in actor.items()})
     net.requires_grad_(False)
 
     def run(obs: torch.Tensor) -> torch.Tensor:
         x = torch.nn.functional.pad(obs, (0, in_dim - obs.shape[-1]))
         lead = x.shape[:-1]
-        return net(x.reshape(1, -1, in_dim)).reshape(*lead, out_dim)[..., :action_dim]
+        if G == 1:
+            return net(x.reshape(1, -1, in_dim)).reshape(*lead, out_dim)[..., :action_dim]
+        if x.ndim < 2 or x.shape[0] != G:  # observations lead with the training seeds
+            raise UserError(f"{where}: seeds lists {G} seeds, but {x.shape[0]} seeds train")
+        return net(x.reshape(G, -1, in_dim)).reshape(*lead, out_dim)[..., :action_dim]
 
     return run

@@ -1,0 +1,96 @@
+"""`cptmarl verify RUN`: each agent's CPT exploitability (ε) with confidence intervals."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cptmarl.commands.arguments import directory_path, whole_number
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "verify",
+        help="how far each learned agent is from its CPT best response (epsilon, with CIs)",
+        description="Writes RUN/verify/ (or --out): epsilon.csv (one row per seed, agent and "
+        "method), by_observation.csv, report.md and epsilon.png. Each agent is judged by its "
+        "own CPT profile (neutral agents by the mean) unless --as names another.",
+    )
+    p.add_argument("run_dir", type=directory_path, metavar="RUN")
+    p.add_argument(
+        "--agents",
+        type=whole_number,
+        nargs="+",
+        default=None,
+        metavar="I",
+        help="agent indices to judge (default: every agent that learns)",
+    )
+    p.add_argument(
+        "--as",
+        dest="judge",
+        default=None,
+        metavar="PROFILE",
+        help="judge by this profile instead: a preset (tk92), neutral, a mapping "
+        "('{alpha: 0.88, ...}') or a fit's params.json",
+    )
+    p.add_argument(
+        "--method",
+        default="auto",
+        choices=("auto", "grid", "learned", "exact"),
+        help="auto: grid (+ exact where theory knows the answer) for one-shot envs with an "
+        "action grid, learned otherwise",
+    )
+    p.add_argument("--out", type=directory_path, default=None, metavar="DIR")
+    p.add_argument(
+        "--samples",
+        type=whole_number,
+        default=1000,
+        help="grid: outcomes per observation and action in each sample set (default 1000)",
+    )
+    p.add_argument("--n-obs", type=whole_number, default=100, help="grid: observations")
+    p.add_argument("--n-actions", type=whole_number, default=201, help="grid: actions")
+    p.add_argument(
+        "--iterations",
+        type=whole_number,
+        default=None,
+        help="learned: training iterations of each best response (default: the run's)",
+    )
+    p.add_argument(
+        "--br-seeds",
+        type=whole_number,
+        default=3,
+        help="learned: fresh best-response seeds per run seed (one warm-started is added)",
+    )
+    p.add_argument(
+        "--threads", type=whole_number, default=None, help="torch CPU threads (default: the run's)"
+    )
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cptmarl.verify import verify_run
+
+    summary = verify_run(
+        args.run_dir,
+        agents=args.agents,
+        judge=args.judge,
+        method=args.method,
+        out=args.out,
+        samples=args.samples,
+        n_obs=args.n_obs,
+        n_actions=args.n_actions,
+        learned_iterations=args.iterations,
+        learned_seeds=args.br_seeds,
+        threads=args.threads,
+        log=lambda msg: print(msg, file=sys.stderr),
+    )
+    for r in summary["rows"]:
+        print(
+            f"seed {r['seed']} {r['agent']} {r['method']:7s} eps {r['epsilon']:.4f} "
+            f"[{r['ci_low']:.4f}, {r['ci_high']:.4f}]  eps_ce {r['epsilon_ce']:.4f} "
+            f"[{r['ce_ci_low']:.4f}, {r['ce_ci_high']:.4f}]"
+        )
+    out = Path(args.out) if args.out is not None else Path(args.run_dir) / "verify"
+    print(f"written to {out}")
+    return 0
