@@ -69,6 +69,7 @@ nav:
       - CPT: cpt.md
       - Environments: envs.md
       - Theory: theory.md
+      - Verifying agents: verify.md
       - Learner: learner.md
       - Reproduction: reproduction.md
       - Sweeps: sweeps.md
@@ -90,3 +91,4 @@ nav:
       - Learner (cptmarl.agents): api/agents.md
       - train, evaluate, config: api/training.md
       - cptmarl.fit: api/fit.md
+      - cptmarl.verify: api/verify.md
