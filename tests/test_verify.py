@@ -226,3 +226,27 @@ def test_cli_verify_one_line_errors(tiny_auction_run, capsys):
     assert "--samples must be an integer >= 10" in capsys.readouterr().err
     assert main(["verify", run, "--threads", "0"]) == 2
     assert "--threads must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_learned_best_responses_face_the_run_and_warm_start_from_it(tiny_auction_run):
+    """The best-response run: agent 0 learns with the judge's profile, the warm-started seed of
+    each run seed starts from that seed's actor (same bids), the fresh ones do not."""
+    from cptmarl.training.evaluate import load_trained
+    from cptmarl.training.io import latest_policy, load_checkpoint
+    from cptmarl.training.runner import Trainer
+    from cptmarl.verify.learned import _warm_start, best_response_config
+
+    config, setup, _ = load_trained(tiny_auction_run)
+    br_config, faces = best_response_config(tiny_auction_run, config, 0, TK92, 1, fresh=2)
+    assert faces == [0, 0, 0, 1, 1, 1] and br_config.variant == "distributional"
+    assert br_config.agents[1] == {"policy": "bne"}
+    trainer = Trainer(br_config)
+    run_policy = load_checkpoint(latest_policy(tiny_auction_run), "cpu")
+    _warm_start(trainer.setup.learner, run_policy, 0, [2, 5], faces, [0, 1])
+    obs = torch.linspace(0, 1, 11).view(1, 1, 11, 1)
+    with torch.no_grad():
+        br = trainer.setup.learner.act(obs.expand(6, 2, 11, 1), 0.0)[:, 0, :, 0]
+        run = setup.learner.act(obs.expand(2, 2, 11, 1), 0.0)[:, 0, :, 0]
+    torch.testing.assert_close(br[2], run[0])
+    torch.testing.assert_close(br[5], run[1])
+    assert not torch.allclose(br[0], run[0])
