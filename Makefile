@@ -70,6 +70,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/allocator.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json --measured benchmarks/results/paper-profile-run
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/verify.py
 
 # The CUDA tests and GPU timings into benchmarks/results/gpu.md ("not measured" without a GPU).
 bench-gpu: $(STAMP)
