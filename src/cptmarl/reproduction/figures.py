@@ -195,7 +195,7 @@ def _fig5(runs, out_dir):
         )
         for label, agents, color in groups:
             if agents:
-                _curve(ax, v, fnd._mean_bid(b, agents), label, color)
+                _curve(ax, v, fnd.mean_bid(b, agents), label, color)
         hist = axes[1]
         bins = np.linspace(0.0, vmax, fnd.BID_BINS + 1)
         for label, agents, color in groups:
@@ -214,7 +214,7 @@ def _fig5(runs, out_dir):
         _curve(
             ax,
             b["value"],
-            fnd._mean_bid(b, fnd.neutral_agents(neutral)),
+            fnd.mean_bid(b, fnd.neutral_agents(neutral)),
             "all-neutral auction",
             COLORS[2],
         )
@@ -225,7 +225,7 @@ def _fig5(runs, out_dir):
         _curve(
             ax,
             dist.bids["value"],
-            fnd._mean_bid(dist.bids, fnd.cpt_agents(dist)),
+            fnd.mean_bid(dist.bids, fnd.cpt_agents(dist)),
             "CPT bidders, distributional (ours)",
             COLORS[3],
         )

@@ -38,346 +38,71 @@ Verdict rules, all on the statistic's 95% CI [lo, hi]:
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-
-import numpy as np
+from collections.abc import Sequence
 
 from cptmarl.reproduction import stats, theory_checks
-from cptmarl.reproduction.stats import Estimate, RunData
-
-NOT_RUN = "not run"
-
-#: Equivalence / non-inferiority margin for coverage, as a fraction of the number of landmarks.
-COVERAGE_MARGIN = 0.10
-#: Finding 6: the dynamic variants' reward variance must exceed this multiple of the baseline's.
-DYNAMIC_VARIANCE_FACTOR = 1.5
-#: Finding 7: "near the maximum" means the modal bid is at least this fraction of v_max.
-MODAL_BID_FRACTION = 0.8
-#: Number of equal-width histogram bins over [0, v_max] for the modal bid.
-BID_BINS = 20
-#: Theory check: mean |learned bid - Bayes-Nash bid| must stay below this fraction of v_max.
-BNE_TOLERANCE = 0.10
-
-
-@dataclass
-class Part:
-    label: str
-    statistic: str
-    rule: str
-    estimate: Estimate
-    verdict: str
-
-    def to_dict(self) -> dict:
-        return {
-            "label": self.label,
-            "statistic": self.statistic,
-            "rule": self.rule,
-            "verdict": self.verdict,
-            **self.estimate.to_dict(),
-        }
-
-
-@dataclass
-class FindingResult:
-    id: str
-    claim: str
-    figure: str
-    verdict: str
-    parts: list[Part] = field(default_factory=list)
-    details: str = ""
-    missing: list[str] = field(default_factory=list)
-
-    def to_dict(self) -> dict:
-        return {
-            "id": self.id,
-            "claim": self.claim,
-            "figure": self.figure,
-            "verdict": self.verdict,
-            "parts": [p.to_dict() for p in self.parts],
-            "details": self.details,
-            "missing": self.missing,
-        }
-
-
-@dataclass(frozen=True)
-class Finding:
-    id: str
-    claim: str
-    figure: str
-    presets: tuple[str, ...]
-    #: (label, statistic, rule) for each part — the pre-registered definition.
-    definition: tuple[tuple[str, str, str], ...]
-    compute: Callable[[dict[str, RunData]], tuple[list[Estimate], str]]
-    #: one verdict function per part, applied to that part's estimate
-    decide: tuple[Callable[[Estimate], str], ...]
-
-    def evaluate(self, runs: dict[str, RunData]) -> FindingResult:
-        missing = [p for p in self.presets if p not in runs]
-        if missing:
-            return FindingResult(self.id, self.claim, self.figure, NOT_RUN, missing=missing)
-        try:
-            estimates, details = self.compute(runs)
-        except KeyError as exc:  # a metric or file the runs do not have: say so, do not guess
-            reason = exc.args[0] if exc.args else str(exc)
-            return FindingResult(self.id, self.claim, self.figure, NOT_RUN, missing=[str(reason)])
-        parts = [
-            Part(label, stat, rule, est, dec(est))
-            for (label, stat, rule), est, dec in zip(
-                self.definition, estimates, self.decide, strict=True
-            )
-        ]
-        verdict = stats.combine([p.verdict for p in parts])
-        return FindingResult(self.id, self.claim, self.figure, verdict, parts, details)
-
-
-# --------------------------------------------------------------------------- metric helpers
-def predators(run: RunData) -> list[str]:
-    """Predator agents of a Simple Tag run (names starting 'predator' or 'adversary')."""
-    names = [a for a in run.agent_names if a.startswith(("predator", "adversary"))]
-    return names or run.agent_names[:1]
-
-
-def prey(run: RunData) -> list[str]:
-    pred = set(predators(run))
-    return [a for a in run.agent_names if a not in pred]
-
-
-def cpt_agents(run: RunData) -> list[str]:
-    return run.agents_where(lambda a: a.get("risk") == "cpt")
-
-
-def neutral_agents(run: RunData) -> list[str]:
-    return run.agents_where(lambda a: a.get("risk") != "cpt")
-
-
-def predator_reward(run: RunData) -> np.ndarray:
-    return run.group_reward(predators(run))
-
-
-def coverage(run: RunData) -> np.ndarray:
-    return run.col("env/covered_landmarks@end")
-
-
-def n_landmarks(run: RunData) -> int:
-    kwargs = run.config.get("env_kwargs") or {}
-    return int(kwargs.get("n_landmarks", 3))
-
-
-def per_seed(matrix: np.ndarray, fn: Callable[[np.ndarray], float]) -> np.ndarray:
-    return np.array([fn(row) for row in np.atleast_2d(matrix)], dtype=float)
-
-
-def early(row: np.ndarray) -> float:
-    return stats.window_mean(row, stats.early_slice(len(row)))
-
-
-def late(row: np.ndarray) -> float:
-    return stats.window_mean(row, stats.late_slice(len(row)))
-
-
-def final(row: np.ndarray) -> float:
-    return stats.window_mean(row, stats.final_slice(len(row)))
-
-
-def second_half_mean(row: np.ndarray) -> float:
-    return stats.window_mean(row, stats.second_half_slice(len(row)))
-
-
-def _ratio(a, b) -> Estimate:
-    return stats.bootstrap_two(a, b, stats.ratio_of_means)
-
-
-def _diff(a, b) -> Estimate:
-    return stats.bootstrap_two(a, b, stats.diff_of_means)
-
-
-def _gt(c: float) -> Callable[[Estimate], str]:
-    return lambda e: stats.greater_than(e, c)
-
-
-def _lt(c: float) -> Callable[[Estimate], str]:
-    return lambda e: stats.less_than(e, c)
-
-
-def _coverage_diff(a: np.ndarray, b: np.ndarray) -> Estimate:
-    """Difference of mean final coverage (a - b); no CI (so: inconclusive) at the floor."""
-    if _at_floor(a) and _at_floor(b):
-        return Estimate(0.0, float("nan"), float("nan"), (int(a.size), int(b.size)))
-    return _diff(a, b)
-
-
-def _at_floor(values: np.ndarray) -> bool:
-    v = values[np.isfinite(values)]
-    return v.size > 0 and bool(np.all(v == 0.0))
-
-
-FLOOR_NOTE = "final coverage is 0 in every seed of both arms: floor rule, inconclusive"
-
-
-def _floor_note(a: np.ndarray, b: np.ndarray) -> str:
-    return f"; {FLOOR_NOTE}" if _at_floor(a) and _at_floor(b) else ""
-
-
-def _fmt_means(label: str, values: np.ndarray) -> str:
-    v = values[np.isfinite(values)]
-    return f"{label} per-seed mean {np.mean(v):.4g} (n={v.size})" if v.size else f"{label}: no data"
-
-
-# --------------------------------------------------------------------------- the findings
-def _f1(runs, suffix: str = ""):
-    base, mod = runs["tag-baseline" + suffix], runs["tag-moderate" + suffix]
-    sb = per_seed(predator_reward(base), stats.second_half_std)
-    sm = per_seed(predator_reward(mod), stats.second_half_std)
-    details = f"{_fmt_means('baseline std', sb)}; {_fmt_means('moderate std', sm)}"
-    return [_ratio(sm, sb)], details
-
-
-def _f2(runs, suffix: str = ""):
-    base, ext = runs["tag-baseline" + suffix], runs["tag-extreme" + suffix]
-    rb, re_ = predator_reward(base), predator_reward(ext)
-    mb, me = per_seed(rb, second_half_mean), per_seed(re_, second_half_mean)
-    sb, se = per_seed(rb, stats.second_half_std), per_seed(re_, stats.second_half_std)
-    cb = per_seed(rb, stats.settling_iteration)
-    ce = per_seed(re_, stats.settling_iteration)
-    details = (
-        f"{_fmt_means('baseline mean', mb)}; {_fmt_means('extreme mean', me)}; "
-        f"settling iterations baseline {cb.tolist()}, extreme {ce.tolist()}"
-    )
-    return [_diff(me, mb), _ratio(se, sb), _diff(ce, cb)], details
-
-
-#: Spread's two settings: the distance reward (the authors' code; F3-F5) and the paper's
-#: indicator reward (F3-indicator .. F5-indicator). Preset names carry the setting's suffix.
-DISTANCE, INDICATOR = "-distance", ""
-#: Suffix of our distributional-variant arms of F1-F4 (F1-dist .. F4-dist, Figure 11).
-DISTRIBUTIONAL = "-distributional"
-
-
-def _f3(runs, suffix: str = DISTANCE):
-    base, mod = runs["spread-baseline" + suffix], runs["spread-moderate" + suffix]
-    eb = per_seed(base.col("reward/mean"), early)
-    em = per_seed(mod.col("reward/mean"), early)
-    fb, fm = per_seed(coverage(base), final), per_seed(coverage(mod), final)
-    details = (
-        f"{_fmt_means('baseline early reward', eb)}; {_fmt_means('moderate early reward', em)}; "
-        f"{_fmt_means('baseline final coverage', fb)}; {_fmt_means('moderate final coverage', fm)}"
-        f"{_floor_note(fm, fb)}"
-    )
-    return [_diff(em, eb), _coverage_diff(fm, fb)], details
-
-
-def _f4(runs, suffix: str = DISTANCE):
-    base, ext = runs["spread-baseline" + suffix], runs["spread-extreme" + suffix]
-    fb, fe = per_seed(coverage(base), final), per_seed(coverage(ext), final)
-    details = f"{_fmt_means('baseline', fb)}; {_fmt_means('extreme', fe)}{_floor_note(fe, fb)}"
-    return [_coverage_diff(fe, fb)], details
-
-
-def _f5(runs, suffix: str = DISTANCE):
-    opaque, mixed = runs["spread-obs-opaque" + suffix], runs["spread-obs-mixed" + suffix]
-    fo, fm = per_seed(coverage(opaque), final), per_seed(coverage(mixed), final)
-    details = f"{_fmt_means('opaque', fo)}; {_fmt_means('transparent', fm)}{_floor_note(fm, fo)}"
-    averse = "spread-obs-averse" + suffix
-    if averse in runs:
-        fa = per_seed(coverage(runs[averse]), final)
-        details += f"; {_fmt_means('risk-averse pair (transparent)', fa)}"
-    return [_coverage_diff(fm, fo)], details
-
-
-def _f6(variant: str):
-    def compute(runs):
-        base, dyn = runs["spread-pair-baseline"], runs[variant]
-        vb = per_seed(base.col("reward/mean"), stats.second_half_var)
-        vd = per_seed(dyn.col("reward/mean"), stats.second_half_var)
-        conv = per_seed(dyn.col("reward/mean"), lambda r: float(stats.converges(r)))
-        conv_b = per_seed(base.col("reward/mean"), lambda r: float(stats.converges(r)))
-        details = (
-            f"{_fmt_means('baseline variance', vb)}; {_fmt_means(variant + ' variance', vd)}; "
-            f"converged seeds: {variant} {int(conv.sum())}/{conv.size}, "
-            f"baseline {int(conv_b.sum())}/{conv_b.size}"
-        )
-        return [_ratio(vd, vb), stats.bootstrap(conv)], details
-
-    return compute
-
-
-def _bid_groups(run: RunData):
-    if run.bids is None:
-        raise KeyError(f"run {run.name!r} has no eval/bids.csv")
-    return run.bids
-
-
-def _mean_bid(bids: dict[str, np.ndarray], agents: Sequence[str]) -> np.ndarray:
-    """Mean over agents of the bid functions: ``[seeds, grid]``."""
-    return np.mean(np.stack([bids[a] for a in agents]), axis=0)
-
-
-def _v_max(run: RunData, bids) -> float:
-    kwargs = run.config.get("env_kwargs") or {}
-    return float(kwargs.get("v_max", float(np.max(bids["value"]))))
-
-
-def modal_bid_fraction(bids_row: np.ndarray, v_max: float, bins: int = BID_BINS) -> float:
-    """Centre of the fullest of ``bins`` equal bins over [0, v_max], as a fraction of v_max."""
-    counts, edges = np.histogram(np.clip(bids_row, 0.0, v_max), bins=bins, range=(0.0, v_max))
-    k = int(np.argmax(counts))  # ties: the lowest bin (conservative for "near the maximum")
-    return float((edges[k] + edges[k + 1]) / 2.0 / v_max)
-
-
-def _f7(runs, preset: str = "auction-cpt"):
-    run = runs[preset]
-    bids = _bid_groups(run)
-    cpt, neu = cpt_agents(run), neutral_agents(run)
-    bc, bn = _mean_bid(bids, cpt), _mean_bid(bids, neu)
-    shift = np.nanmean(bc - bn, axis=1)  # per seed
-    vmax = _v_max(run, bids)
-    pooled = np.concatenate([bids[a] for a in cpt], axis=1)  # [seeds, agents*grid]
-    modal = per_seed(pooled, lambda r: modal_bid_fraction(r, vmax))
-    details = (
-        f"CPT bidders {cpt}, neutral bidders {neu}; per-seed mean shift "
-        f"{np.round(shift, 3).tolist()}; "
-        f"per-seed modal CPT bid / v_max {np.round(modal, 3).tolist()}"
-    )
-    return [stats.bootstrap(shift), stats.bootstrap(modal)], details
-
-
-def _f8(runs, preset: str = "auction-cpt"):
-    run = runs[preset]
-    rc = run.group_reward(cpt_agents(run))
-    rn = run.group_reward(neutral_agents(run))
-    gap = rc - rn
-    e_gap, l_gap = per_seed(gap, early), per_seed(gap, late)
-    l_cpt = per_seed(rc, late)
-    details = (
-        f"per-seed early gap {np.round(e_gap, 3).tolist()}; late CPT reward "
-        f"{np.round(l_cpt, 3).tolist()}; late gap {np.round(l_gap, 3).tolist()}"
-    )
-    return [stats.bootstrap(e_gap), stats.bootstrap(l_cpt), stats.bootstrap(l_gap)], details
-
-
-def bne_bid(values: np.ndarray, n_bidders: int) -> np.ndarray:
-    """Risk-neutral Bayes-Nash bid of a first-price auction with values ~ U(0, v_max)."""
-    return (n_bidders - 1) * np.asarray(values, dtype=float) / n_bidders
-
-
-def _theory(runs):
-    run = runs["auction-neutral"]
-    bids = _bid_groups(run)
-    neu = neutral_agents(run)
-    n = len(run.agent_names)
-    values = bids["value"]
-    vmax = _v_max(run, bids)
-    mean_bid = _mean_bid(bids, neu)  # [seeds, grid]
-    mad = np.nanmean(np.abs(mean_bid - bne_bid(values, n)[None, :]), axis=1) / vmax
-    denom = float(np.sum(values * values)) or 1.0
-    slopes = mean_bid @ values / denom
-    details = (
-        f"N={n}, Bayes-Nash slope (N-1)/N={(n - 1) / n:.3f}; per-seed least-squares slope "
-        f"of learned bids {np.round(slopes, 3).tolist()}; per-seed MAD/v_max "
-        f"{np.round(mad, 3).tolist()}"
-    )
-    return [stats.bootstrap(mad)], details
+from cptmarl.reproduction.finding_metrics import (
+    BID_BINS,
+    BNE_TOLERANCE,
+    COVERAGE_MARGIN,
+    DISTANCE,
+    DISTRIBUTIONAL,
+    DYNAMIC_VARIANCE_FACTOR,
+    FLOOR_NOTE,
+    INDICATOR,
+    MODAL_BID_FRACTION,
+    bne_bid,
+    compute_f1,
+    compute_f2,
+    compute_f3,
+    compute_f4,
+    compute_f5,
+    compute_f6,
+    compute_f7,
+    compute_f8,
+    compute_theory,
+    coverage,
+    cpt_agents,
+    greater_than_rule,
+    less_than_rule,
+    mean_bid,
+    modal_bid_fraction,
+    n_landmarks,
+    neutral_agents,
+    predator_reward,
+    predators,
+    prey,
+)
+from cptmarl.reproduction.finding_rules import NOT_RUN, Finding, FindingResult, Part
+from cptmarl.reproduction.stats import RunData
+
+__all__ = [
+    "BID_BINS",
+    "BNE_TOLERANCE",
+    "COVERAGE_MARGIN",
+    "DISTANCE",
+    "DISTRIBUTIONAL",
+    "DYNAMIC_VARIANCE_FACTOR",
+    "FINDINGS",
+    "FLOOR_NOTE",
+    "INDICATOR",
+    "MODAL_BID_FRACTION",
+    "NOT_RUN",
+    "Finding",
+    "FindingResult",
+    "Part",
+    "bne_bid",
+    "coverage",
+    "cpt_agents",
+    "evaluate_all",
+    "finding_ids",
+    "mean_bid",
+    "modal_bid_fraction",
+    "neutral_agents",
+    "predator_reward",
+    "predators",
+    "prey",
+]
 
 
 def _cov_margin_text() -> str:
@@ -401,8 +126,8 @@ def _build() -> list[Finding]:
                     "> 1",
                 ),
             ),
-            _f1,
-            (_gt(1.0),),
+            compute_f1,
+            (greater_than_rule(1.0),),
         )
     )
     f.append(
@@ -431,8 +156,8 @@ def _build() -> list[Finding]:
                     "> 0",
                 ),
             ),
-            _f2,
-            (_lt(0.0), _lt(1.0), _gt(0.0)),
+            compute_f2,
+            (less_than_rule(0.0), less_than_rule(1.0), greater_than_rule(0.0)),
         )
     )
     f.append(
@@ -454,8 +179,8 @@ def _build() -> list[Finding]:
                     f"|d| < m, {_cov_margin_text()}",
                 ),
             ),
-            _f3,
-            (_gt(0.0), None),  # type: ignore[arg-type]  # margin bound in evaluate_all
+            compute_f3,
+            (greater_than_rule(0.0), None),  # type: ignore[arg-type]  # margin bound in evaluate_all
         )
     )
     f.append(
@@ -471,8 +196,8 @@ def _build() -> list[Finding]:
                     "< 0",
                 ),
             ),
-            _f4,
-            (_lt(0.0),),
+            compute_f4,
+            (less_than_rule(0.0),),
         )
     )
     f.append(
@@ -491,13 +216,13 @@ def _build() -> list[Finding]:
                     f"> -m (non-inferiority), {_cov_margin_text()}",
                 ),
             ),
-            _f5,
+            compute_f5,
             (None,),  # type: ignore[arg-type]
         )
     )
     # F3-F5 again in the paper's indicator-reward setting (same statistics, rules, floor rule)
     for paper in [x for x in f if x.id in ("F3", "F4", "F5")]:
-        compute = {"F3": _f3, "F4": _f4, "F5": _f5}[paper.id]
+        compute = {"F3": compute_f3, "F4": compute_f4, "F5": compute_f5}[paper.id]
         f.append(
             Finding(
                 f"{paper.id}-indicator",
@@ -535,8 +260,8 @@ def _build() -> list[Finding]:
                         "< 0.5",
                     ),
                 ),
-                _f6(variant),
-                (_gt(DYNAMIC_VARIANCE_FACTOR), _lt(0.5)),
+                compute_f6(variant),
+                (greater_than_rule(DYNAMIC_VARIANCE_FACTOR), less_than_rule(0.5)),
             )
         )
     f.append(
@@ -559,8 +284,8 @@ def _build() -> list[Finding]:
                     f"> {MODAL_BID_FRACTION:g}",
                 ),
             ),
-            _f7,
-            (_gt(0.0), _gt(MODAL_BID_FRACTION)),
+            compute_f7,
+            (greater_than_rule(0.0), greater_than_rule(MODAL_BID_FRACTION)),
         )
     )
     f.append(
@@ -589,8 +314,8 @@ def _build() -> list[Finding]:
                     "< 0",
                 ),
             ),
-            _f8,
-            (_gt(0.0), _lt(0.0), _lt(0.0)),
+            compute_f8,
+            (greater_than_rule(0.0), less_than_rule(0.0), less_than_rule(0.0)),
         )
     )
     f.append(
@@ -606,13 +331,13 @@ def _build() -> list[Finding]:
                     f"< {BNE_TOLERANCE:g}",
                 ),
             ),
-            _theory,
-            (_lt(BNE_TOLERANCE),),
+            compute_theory,
+            (less_than_rule(BNE_TOLERANCE),),
         )
     )
     # F7 and F8 again on the distributional variant's auction (ours; same statistics and rules)
     for paper in [x for x in f if x.id in ("F7", "F8")]:
-        compute = _f7 if paper.id == "F7" else _f8
+        compute = compute_f7 if paper.id == "F7" else compute_f8
         f.append(
             Finding(
                 f"{paper.id}-dist",
@@ -627,7 +352,7 @@ def _build() -> list[Finding]:
     # F1-F4 again on the distributional variant's arms (ours; same statistics and rules),
     # declared before the first run of their presets
     for paper in [x for x in f if x.id in ("F1", "F2", "F3", "F4")]:
-        compute = {"F1": _f1, "F2": _f2, "F3": _f3, "F4": _f4}[paper.id]
+        compute = {"F1": compute_f1, "F2": compute_f2, "F3": compute_f3, "F4": compute_f4}[paper.id]
         suffix = DISTRIBUTIONAL if paper.id in ("F1", "F2") else DISTANCE + DISTRIBUTIONAL
         f.append(
             Finding(
@@ -640,7 +365,7 @@ def _build() -> list[Finding]:
                 paper.decide,
             )
         )
-    f.extend(theory_checks.build(Finding, _gt, _lt))
+    f.extend(theory_checks.build(Finding, greater_than_rule, less_than_rule))
     return f
 
 
