@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, spaces
+from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv
 from cptmarl.envs.auction import AuctionConfig, action_to_bid, resolve_auction
 
 
@@ -32,26 +32,15 @@ class FirstPriceAuctionParallelEnv(ScalarActionParallelEnv):
         render_mode: str | None = None,
     ) -> None:
         self.config = AuctionConfig(n_bidders=n_bidders, v_max=v_max, mode=mode)
-        self._setup([f"bidder_{i}" for i in range(n_bidders)], render_mode)
+        self._setup([f"bidder_{i}" for i in range(n_bidders)], render_mode, 0.0, 1.0, (1,))
         self._values = np.zeros(n_bidders)
-        self._last: dict[str, Any] | None = None
-        self.observation_spaces = {
-            a: spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32) for a in self.possible_agents
-        }
 
     def _obs(self) -> dict[str, np.ndarray]:
         scaled = (self._values / self.config.v_max).astype(np.float32)
         return {a: scaled[i : i + 1].copy() for i, a in enumerate(self.possible_agents)}
 
-    def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self.agents = list(self.possible_agents)
+    def _reset(self) -> None:
         self._values = self._rng.random(len(self.agents)) * self.config.v_max
-        self._last = None
-        return self._obs(), {a: {} for a in self.agents}
 
     def _step(self, actions: list[float]):
         n = len(self.possible_agents)
@@ -63,18 +52,14 @@ class FirstPriceAuctionParallelEnv(ScalarActionParallelEnv):
         keys = torch.as_tensor(self._rng.random(n), dtype=torch.float64).view(1, n)
         rewards_t, winner_t = resolve_auction(values, bids, keys, self.config.mode)
         winner = int(winner_t[0])
-        obs = self._obs()
         rewards = {a: float(rewards_t[0, i]) for i, a in enumerate(self.agents)}
-        terms = {a: True for a in self.agents}
-        truncs = {a: False for a in self.agents}
         bid_list = bids[0].tolist()
         infos = {
             a: {"value": float(self._values[i]), "bid": bid_list[i], "winner": winner == i}
             for i, a in enumerate(self.agents)
         }
         self._last = {"values": self._values.tolist(), "bids": bid_list, "winner": winner}
-        self.agents = []
-        return obs, rewards, terms, truncs, infos
+        return rewards, infos, True
 
     def _render_line(self) -> str:
         """The current/last auction."""

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, exposure, spaces
+from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, exposure
+from cptmarl.envs._util import build_config
 from cptmarl.envs.casino import CasinoConfig, max_abs_gain
-from cptmarl.errors import UserError
 
 
 class CasinoParallelEnv(ScalarActionParallelEnv):
@@ -29,27 +29,16 @@ class CasinoParallelEnv(ScalarActionParallelEnv):
     metadata = {"name": "cptmarl_casino_v0", "render_modes": ["human", "ansi"]}
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
-        allowed = CasinoConfig.__dataclass_fields__
-        unknown = sorted(set(options) - set(allowed))
-        if unknown:
-            raise UserError(
-                f"unknown option(s) {', '.join(map(repr, unknown))} for the casino; "
-                f"allowed: {', '.join(allowed)}"
-            )
-        self.config = CasinoConfig(**options)
+        self.config = build_config(CasinoConfig, options, "casino")
         n = self.config.n_agents
-        self._setup([f"player_{i}" for i in range(n)], render_mode)
-        self._round = 0
-        self._start = np.zeros(n)
-        self._gain = np.zeros(n)
-        self._last: list[tuple[float, bool]] | None = None
         # (a hair of slack: float rounding of G_t must never leave the box)
         bound = np.float32(max_abs_gain(self.config) / self.config.gain_scale * (1 + 1e-6))
         low = np.array([0.0, -bound], dtype=np.float32)
         high = np.array([1.0, bound], dtype=np.float32)
-        self.observation_spaces = {
-            a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents
-        }
+        self._setup([f"player_{i}" for i in range(n)], render_mode, low, high)
+        self._round = 0
+        self._start = np.zeros(n)
+        self._gain = np.zeros(n)
 
     def _obs(self) -> dict[str, np.ndarray]:
         t = self._round / self.config.rounds
@@ -58,19 +47,12 @@ class CasinoParallelEnv(ScalarActionParallelEnv):
             for i, a in enumerate(self.possible_agents)
         }
 
-    def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
+    def _reset(self) -> dict[str, dict]:
         low, high = self.config.start_gain
         self._start = low + (high - low) * self._rng.random(self.config.n_agents)
         self._gain = self._start.copy()
         self._round = 0
-        self._last = None
-        self.agents = list(self.possible_agents)
-        infos = {a: {"endowment": float(self._start[i])} for i, a in enumerate(self.agents)}
-        return self._obs(), infos
+        return {a: {"endowment": float(self._start[i])} for i, a in enumerate(self.agents)}
 
     def _step(self, actions: list[float]):
         c = self.config
@@ -86,13 +68,7 @@ class CasinoParallelEnv(ScalarActionParallelEnv):
             last.append((theta, won))
         self._round += 1
         self._last = last
-        done = self._round >= c.rounds
-        obs = self._obs()
-        terms = {a: done for a in self.agents}
-        truncs = {a: False for a in self.agents}
-        if done:
-            self.agents = []
-        return obs, rewards, terms, truncs, infos
+        return rewards, infos, self._round >= c.rounds
 
     def _render_line(self) -> str:
         """The last round."""

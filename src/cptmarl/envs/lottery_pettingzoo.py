@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, exposure, spaces
+from cptmarl.envs._pettingzoo_base import ScalarActionParallelEnv, exposure
 from cptmarl.envs.lottery import LOTTERY_CASES, LotteryConfig
 
 
@@ -29,25 +29,15 @@ class LotteryParallelEnv(ScalarActionParallelEnv):
     ) -> None:
         self.config = LotteryConfig() if cases is None else LotteryConfig(cases=tuple(cases))
         self.cases = [LOTTERY_CASES[c] for c in self.config.cases]
-        self._setup([c.name for c in self.cases], render_mode)
-        self._last: dict[str, Any] | None = None
         n = len(self.cases)
+        self._setup([c.name for c in self.cases], render_mode, 0.0, 1.0, (n,))
         self._eye = np.eye(n, dtype=np.float32)
-        self.observation_spaces = {
-            a: spaces.Box(0.0, 1.0, shape=(n,), dtype=np.float32) for a in self.possible_agents
-        }
 
     def _obs(self) -> dict[str, np.ndarray]:
         return {a: self._eye[i].copy() for i, a in enumerate(self.possible_agents)}
 
-    def reset(
-        self, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self.agents = list(self.possible_agents)
-        self._last = None
-        return self._obs(), {a: {} for a in self.agents}
+    def _reset(self) -> None:
+        pass  # every episode is the same decision: nothing to draw before it
 
     def _step(self, actions: list[float]):
         draws = self._rng.random(len(self.cases))
@@ -58,12 +48,8 @@ class LotteryParallelEnv(ScalarActionParallelEnv):
             rewards[a] = theta * risky + (1.0 - theta) * c.sure
             infos[a] = {"exposure": theta, "risky_outcome": risky}
             last[a] = (theta, risky, rewards[a])
-        obs = self._obs()
-        terms = {a: True for a in self.agents}
-        truncs = {a: False for a in self.agents}
         self._last = last
-        self.agents = []
-        return obs, rewards, terms, truncs, infos
+        return rewards, infos, True
 
     def _render_line(self) -> str:
         """The last decisions."""
