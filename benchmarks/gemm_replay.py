@@ -1,8 +1,8 @@
 """The matmul floor of a piece of torch code: record its GEMMs, then time them alone.
 
-:func:`record_matmuls` runs a function once under a dispatch mode that sees every aten op,
+``record_matmuls`` runs a function once under a dispatch mode that sees every aten op,
 backward included, and keeps the matrix products (``mm``, ``addmm``, ``bmm``, ``baddbmm``) with
-their input shapes and strides. :func:`replay_pass` repeats the same products on fresh random
+their input shapes and strides. ``replay_pass`` repeats the same products on fresh random
 inputs laid out the same way (a transposed operand stays transposed), with nothing else between
 them. The ratio of the code's time to that is how far it is from its matmul limit.
 """
@@ -117,14 +117,14 @@ def interleaved_rounds(
 
 
 def interleaved_best_of(fns: list[Callable[[], Any]], repeats: int, rounds: int = 5) -> list[float]:
-    """:func:`best_of` for several functions at once, their rounds taken in turn
-    (:func:`interleaved_rounds`)."""
+    """``best_of`` for several functions at once, their rounds taken in turn
+    (``interleaved_rounds``)."""
     return [min(t) for t in interleaved_rounds(fns, repeats, rounds)]
 
 
 def paired_ratio(num: list[float], den: list[float]) -> float:
     """Median over rounds of ``num[r] / den[r]``, two functions' times from the same rounds of
-    :func:`interleaved_rounds`: a ratio of times taken side by side, which the host's drift
+    ``interleaved_rounds``: a ratio of times taken side by side, which the host's drift
     moves less than a ratio of two best rounds that may come from different minutes."""
     return statistics.median(a / b for a, b in zip(num, den, strict=True))
 
@@ -145,13 +145,13 @@ def _timed(passes, g: int, repeats: int) -> tuple[float, float, int, float]:
 
 
 def _timed_round(passes, repeats, offset) -> list[tuple[float, float, int, float]]:
-    """Every replay in turn, beginning at ``offset`` (:func:`_timed` of each)."""
+    """Every replay in turn, beginning at ``offset`` (``_timed`` of each)."""
     n = len(passes)
     return [_timed(passes, (offset + k) % n, repeats) for k in range(n)]
 
 
 def _replay_worker(call_sets, repeats, offset, commands, results, start, finished) -> None:
-    """A process of :func:`alone_and_busy_best_of`. Per ``"alone"`` command, one timed round;
+    """A process of ``alone_and_busy_best_of``. Per ``"alone"`` command, one timed round;
     per ``"busy"`` command, one timed round beginning at set ``offset`` once every process is
     ready, then more passes (timed too) until every process has finished its round, so that
     no process's round runs beside an idle core."""

@@ -2,7 +2,7 @@
 
 One ``nn.Sequential`` actor and critic (and targets, and Adam optimisers) per agent, updated one
 agent after another — how most MADDPG code is written. It computes the same update as
-:class:`cptmarl.agents.maddpg.CPTMADDPG` (variant ``maddpg``, one seed), which
+``cptmarl.agents.maddpg.CPTMADDPG`` (variant ``maddpg``, one seed), which
 ``tests/test_benchmark_baseline.py`` checks, so the benchmark compares like with like.
 """
 
@@ -88,7 +88,7 @@ class LoopMADDPG:
         return losses
 
     def load_from_stacked(self, learner) -> None:
-        """Copy the weights of a one-seed :class:`CPTMADDPG` into the per-agent networks."""
+        """Copy the weights of a one-seed ``CPTMADDPG`` into the per-agent networks."""
         with torch.no_grad():
             for nets, stacked in (
                 (self.actors, learner.actor),

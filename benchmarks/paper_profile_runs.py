@@ -38,7 +38,7 @@ class TimeSplit:
 
 
 def time_split(run_dir: Path) -> TimeSplit | None:
-    """Split ``run_dir``'s iterations (its ``metrics.csv``) into a :class:`TimeSplit`.
+    """Split ``run_dir``'s iterations (its ``metrics.csv``) into a ``TimeSplit``.
 
     Per iteration: rollout seconds = seeds x frames / ``env_steps_per_s``, update seconds =
     ``wall_s`` minus that. A stall is iteration 0's update beyond the early rate (the median
@@ -183,7 +183,7 @@ class DuringFloor:
 
 
 def during_floor(run_dir: Path) -> DuringFloor | None:
-    """The run's :class:`DuringFloor`; None where ``matmul_floor.json`` has no samples (runs
+    """The run's ``DuringFloor``; None where ``matmul_floor.json`` has no samples (runs
     measured before they were taken) or a run resumed part-way (its samples cover only part)."""
     try:
         record = json.loads((run_dir / "matmul_floor.json").read_text(encoding="utf-8"))

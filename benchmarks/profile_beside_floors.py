@@ -100,7 +100,7 @@ class FloorsDuringRun:
 @dataclasses.dataclass(frozen=True)
 class BesideTrain:
     """A ``train_fn`` for ``reproduce``: the run's floor replayed before and after training it,
-    and beside every ``every``-th iteration (:class:`FloorsDuringRun`)."""
+    and beside every ``every``-th iteration (``FloorsDuringRun``)."""
 
     rounds: int = 5
     seconds: float = 4.0

@@ -3,7 +3,7 @@
     python benchmarks/quantile_loss.py
 
 Compiled updates of quantile critics use
-:func:`cptmarl.agents.distributional._pairwise_quantile_huber`, whose value is the loss and
+``cptmarl.agents.distributional._pairwise_quantile_huber``, whose value is the loss and
 whose gradient is its analytic gradient, both reductions of one pass over the ``M x M'`` pairs.
 The form it replaced lets autograd differentiate the pairwise loss, which makes inductor loop
 over the pairs a second time. Both are compiled as an update compiles them (``torch.func``,

@@ -63,3 +63,25 @@ def test_no_assets_from_the_network(site):
     remote = re.compile(r"<(?:link|script)[^>]*(?:href|src)=\"https?://", re.IGNORECASE)
     for page in site.rglob("*.html"):
         assert not remote.search(page.read_text(encoding="utf-8")), page
+
+
+#: A reST role as the site shows it: mkdocstrings does not read Sphinx roles, so
+#: ":func:`load_data`" in a docstring reaches the page as ":func:<code>load_data</code>".
+RAW_ROLE = re.compile(r":(?:func|class|mod|meth|attr|data|exc|obj):(?:`|<code>)")
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 45: the docstrings of cptmarl.cpt, cptmarl.fit, cptmarl.agents, cptmarl.sweeps "
+    "and training/{config,runner}.py still hold reST roles (their issues convert them); remove "
+    "this mark when the test passes",
+)
+def test_no_raw_rest_role_in_the_built_pages(site):
+    """Cross-references are written as mkdocstrings resolves them ([`name`][path]); a reST role
+    left in a docstring would show literally on the page."""
+    left = {}
+    for page in sorted(site.rglob("*.html")):
+        found = RAW_ROLE.findall(page.read_text(encoding="utf-8"))
+        if found:
+            left[page.relative_to(site).as_posix()] = len(found)
+    assert not left, f"raw reST roles on the site (page: count): {left}"

@@ -1,8 +1,9 @@
 """cptmarl: multi-agent reinforcement learning with Cumulative Prospect Theory risk attitudes.
 
 The stable entry points, importable from here (loaded on first use, so ``import cptmarl`` stays
-light): :func:`train`, :func:`evaluate`, :func:`load_config`, :func:`make_env`. The CPT math is
-:mod:`cptmarl.cpt`.
+light): [`train`][cptmarl.training.runner.train], [`evaluate`][cptmarl.training.evaluate.evaluate],
+[`load_config`][cptmarl.training.config.load_config], [`make_env`][cptmarl.envs.make_env]. The CPT
+math is [`cptmarl.cpt`][].
 """
 
 from __future__ import annotations

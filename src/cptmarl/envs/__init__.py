@@ -1,7 +1,8 @@
 """Batched multi-agent environments: the first-price auction, Simple Tag, Simple Spread, the
 risky-choice lottery and the casino (repeated bets).
 
-Use :func:`make_env`; ``env_options(name)`` lists an env's options with their defaults.
+Use [`make_env`][cptmarl.envs.make_env]; ``env_options(name)`` lists an env's options with their
+defaults.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from cptmarl.envs.casino import CasinoConfig
 from cptmarl.envs.lottery import LotteryConfig
 from cptmarl.errors import UserError
 
-#: The names :func:`make_env` accepts.
+#: The names [`make_env`][cptmarl.envs.make_env] accepts.
 ENV_NAMES: tuple[str, ...] = ("auction", "tag", "spread", "lottery", "casino")
 
 
@@ -29,7 +30,8 @@ def _mpe_configs() -> dict[str, type]:
 
 
 def env_config_class(name: str) -> type:
-    """The dataclass holding the options of env ``name`` (fields = kwargs of :func:`make_env`)."""
+    """The dataclass holding the options of env ``name`` (fields = kwargs of
+    [`make_env`][cptmarl.envs.make_env])."""
     _check_name(name)
     if name == "auction":
         return AuctionConfig
@@ -60,9 +62,9 @@ def make_env(
     """Build ``num_envs`` batched copies of env ``name`` on ``device``.
 
     ``name`` is a built-in name or an import path (``package.module:factory``,
-    ``pettingzoo:package.module:env_fn``; see :mod:`cptmarl.envs.registry`). ``seed`` seeds the
+    ``pettingzoo:package.module:env_fn``; see ``cptmarl.envs.registry``). ``seed`` seeds the
     env's own generator (None: fresh OS entropy). ``kwargs`` are the env's options (see
-    :func:`env_options`); unknown or invalid ones raise :class:`UserError`.
+    [`env_options`][cptmarl.envs.env_options]); unknown or invalid ones raise ``UserError``.
     """
     from cptmarl.envs import registry
 

@@ -53,7 +53,7 @@ def parse_device(device: Any) -> torch.device:
 
 
 def build_config(cls: type, kwargs: dict[str, Any], env_name: str) -> Any:
-    """Instantiate the dataclass ``cls`` from ``kwargs``; unknown keys raise :class:`UserError`."""
+    """Instantiate the dataclass ``cls`` from ``kwargs``; unknown keys raise ``UserError``."""
     allowed = [f.name for f in dataclasses.fields(cls)]
     unknown = sorted(set(kwargs) - set(allowed))
     if unknown:

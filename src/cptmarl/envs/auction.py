@@ -74,7 +74,7 @@ def action_to_bid(action: torch.Tensor, v_max: float) -> torch.Tensor:
 
 
 def bid_to_action(bid: torch.Tensor, v_max: float) -> torch.Tensor:
-    """Inverse of :func:`action_to_bid` on [0, v_max]."""
+    """Inverse of ``action_to_bid`` on [0, v_max]."""
     return bid * (2.0 / v_max) - 1.0
 
 
@@ -99,7 +99,8 @@ def resolve_auction(
 
 
 class FirstPriceAuctionEnv:
-    """Batched first-price auction; implements :class:`cptmarl.envs.base.MultiAgentEnv`."""
+    """Batched first-price auction; implements
+    [`cptmarl.envs.base.MultiAgentEnv`][cptmarl.envs.MultiAgentEnv]."""
 
     max_steps = 1
     one_shot = True  # every step is a whole auction: it terminates its episode

@@ -1,6 +1,6 @@
 """The first-price auction as a PettingZoo ``ParallelEnv`` (one auction, numpy in/out).
 
-Same rules as :mod:`cptmarl.envs.auction`: bidder ``i`` observes ``[v_i / v_max]`` (float32,
+Same rules as ``cptmarl.envs.auction``: bidder ``i`` observes ``[v_i / v_max]`` (float32,
 ``Box(0, 1, (1,))``), acts with ``Box(-1, 1, (1,))``, bids ``(a + 1) / 2 * v_max``; the highest
 bid wins and pays its bid, ties are broken uniformly at random. An episode is one auction: after
 ``step`` every bidder is terminated and ``agents`` is empty until the next ``reset``.

@@ -1,6 +1,7 @@
 """The batched multi-agent environment interface that the learner drives.
 
-Every environment in cptmarl (and any user environment) is a :class:`MultiAgentEnv`:
+Every environment in cptmarl (and any user environment) is a
+[`MultiAgentEnv`][cptmarl.envs.MultiAgentEnv]:
 
 * ``num_envs`` copies run in lockstep on one torch ``device``;
 * there are ``n_agents`` agents, named ``agent_names``; agent ``i`` observes a float32 vector of
@@ -24,14 +25,14 @@ Optional: **endowment**. An env whose episodes start with a stake already won or
 agent (after ``reset`` and after each same-step auto-reset inside ``step``, the new episode's).
 A learner that values an action at step ``t`` by the CPT value of the episode's outcome,
 ``CPT(G_t + Z)``, takes ``G_t`` = endowment + rewards so far in the episode. Envs without the
-method have endowment 0; :func:`endowment` reads it either way.
+method have endowment 0; [`endowment`][cptmarl.envs.endowment] reads it either way.
 
-Optional: **one-shot**. An env each of whose steps ends its episode with ``terminated`` True
-(the auction, the lottery) says so with a class attribute ``one_shot = True``. A learner's
-critic targets are then the rewards alone (the next state's value would be multiplied by 0), so
-the target networks are not evaluated. Envs without the attribute are not one-shot
-(:func:`is_one_shot`); training stops with a one-line error if an env that declares it returns
-``terminated`` False.
+Optional: **one-shot**. An env each of whose steps ends its episode with ``terminated`` True (the
+auction, the lottery) says so with a class attribute ``one_shot = True``. A learner's critic targets
+are then the rewards alone (the next state's value would be multiplied by 0), so the target networks
+are not evaluated. Envs without the attribute are not one-shot
+([`is_one_shot`][cptmarl.envs.is_one_shot]); training stops with a one-line error if an env that
+declares it returns ``terminated`` False.
 """
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Casino: repeated small bets with a house edge (after Barberis 2012, "A Model of Casino
-Gambling"), whose sophisticated CPT policy is known exactly (:mod:`cptmarl.theory.casino`).
+Gambling"), whose sophisticated CPT policy is known exactly (``cptmarl.theory.casino``).
 
 Each agent plays its own, independent casino. An episode starts with an endowment, the start
 gain ``G_0`` drawn from ``U[start_gain[0], start_gain[1]]`` (one draw per copy and agent; a
@@ -20,8 +20,8 @@ on average, so a risk-neutral agent never bets.
 * **Episodes** are exactly ``rounds`` steps long and end with ``terminated = True`` (the game is
   over: a true termination, not a time limit; ``truncated`` is always False). All copies run in
   lockstep, so they end together and auto-reset in the same step (new ``G_0``).
-* **Endowment**: :meth:`CasinoEnv.endowment` returns the current episode's ``G_0``,
-  ``[num_envs, n_agents]`` (the optional interface method of :mod:`cptmarl.envs.base`), so a
+* **Endowment**: ``CasinoEnv.endowment`` returns the current episode's ``G_0``,
+  ``[num_envs, n_agents]`` (the optional interface method of ``cptmarl.envs.base``), so a
   learner can value an action at step ``t`` as ``CPT(G_t + Z)`` with
   ``G_t = G_0 + rewards so far``.
 * **Randomness**: ``G_0`` and the bets' outcomes come only from the env's own CPU generator.
@@ -120,8 +120,9 @@ def max_abs_gain(config: CasinoConfig) -> float:
 
 
 class CasinoEnv:
-    """Batched casino env; implements :class:`cptmarl.envs.base.MultiAgentEnv` and the optional
-    :meth:`endowment`. See the module docstring for the rules."""
+    """Batched casino env; implements
+    [`cptmarl.envs.base.MultiAgentEnv`][cptmarl.envs.MultiAgentEnv] and the optional
+    [`endowment`][cptmarl.envs.endowment]. See the module docstring for the rules."""
 
     def __init__(
         self,
@@ -161,7 +162,7 @@ class CasinoEnv:
 
     def endowment(self) -> torch.Tensor:
         """The current episode's start gain ``G_0``, float32 ``[num_envs, n_agents]`` (after an
-        auto-reset inside :meth:`step`, the new episode's)."""
+        auto-reset inside ``step``, the new episode's)."""
         return self._start.clone()
 
     def gain(self) -> torch.Tensor:

@@ -1,10 +1,10 @@
 """The casino as a PettingZoo ``ParallelEnv`` (one casino per agent, numpy in/out).
 
-Same rules as :mod:`cptmarl.envs.casino`: each agent ``player_<i>`` starts with its own
+Same rules as ``cptmarl.envs.casino``: each agent ``player_<i>`` starts with its own
 ``G_0 ~ U[start_gain]`` and plays ``rounds`` bets; its action ``Box(-1, 1, (1,))`` sets the
 exposure ``theta = (a + 1) / 2``, it stakes ``theta * stake`` and wins ``odds * theta * stake``
 with probability ``p_win``, else loses the stake. The observation is
-``[t / rounds, G_t / gain_scale]`` (bounded by :func:`cptmarl.envs.casino.max_abs_gain`).
+``[t / rounds, G_t / gain_scale]`` (bounded by ``cptmarl.envs.casino.max_abs_gain``).
 After the last round every agent is terminated and ``agents`` is empty until the next
 ``reset``; ``infos[agent]["endowment"]`` (from ``reset``) is that agent's ``G_0``.
 
@@ -23,7 +23,7 @@ from cptmarl.envs.casino import CasinoConfig, max_abs_gain
 
 
 class CasinoParallelEnv(ScalarActionParallelEnv):
-    """PettingZoo parallel casino; options as :class:`~cptmarl.envs.casino.CasinoConfig`,
+    """PettingZoo parallel casino; options as [`CasinoConfig`][cptmarl.envs.CasinoConfig],
     ``render_mode`` None, "human" or "ansi"."""
 
     metadata = {"name": "cptmarl_casino_v0", "render_modes": ["human", "ansi"]}
@@ -83,5 +83,5 @@ class CasinoParallelEnv(ScalarActionParallelEnv):
 
 
 def parallel_env(**kwargs: Any) -> CasinoParallelEnv:
-    """PettingZoo-style constructor (options as :class:`~cptmarl.envs.casino.CasinoConfig`)."""
+    """PettingZoo-style constructor (options as [`CasinoConfig`][cptmarl.envs.CasinoConfig])."""
     return CasinoParallelEnv(**kwargs)

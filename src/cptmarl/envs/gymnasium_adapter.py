@@ -7,7 +7,7 @@ CPT-DDPG, ``distributional`` its distributional-critic variant) train any Gymnas
 actions are continuous. ``gymnasium:package.module:ID`` imports ``package.module`` first
 (Gymnasium's own ``module:ID`` form: a module that registers its envs on import).
 
-The batched interface (:mod:`cptmarl.envs.base`) from the Gymnasium one:
+The batched interface (``cptmarl.envs.base``) from the Gymnasium one:
 
 * one agent, ``agent_0``; observations flattened to float32 vectors (a ``Box`` is reshaped;
   other flattenable spaces, e.g. ``Discrete`` or ``Dict``, go through Gymnasium's
@@ -73,7 +73,7 @@ def _episode_limit(env: Any) -> int | None:
 
 class GymnasiumVectorEnv:
     """``num_envs`` copies of ``env_fn()`` (a single-agent ``gymnasium.Env``) as one
-    :class:`~cptmarl.envs.base.MultiAgentEnv` with one agent (see the module docstring).
+    [`MultiAgentEnv`][cptmarl.envs.MultiAgentEnv] with one agent (see the module docstring).
 
     Args:
         env_fn: builds one copy.

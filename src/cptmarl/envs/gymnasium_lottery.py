@@ -1,14 +1,14 @@
 """One risky bet as a single-agent Gymnasium env, ``cptmarl/Lottery-v0``.
 
-The rules of one case of :mod:`cptmarl.envs.lottery`: the agent chooses an exposure
+The rules of one case of ``cptmarl.envs.lottery``: the agent chooses an exposure
 ``theta`` in [0, 1] (its action, ``Box(0, 1, (1,))``) to a risky prospect ``X`` (``x_win`` with
 probability ``p``, else ``x_lose``) against a sure amount ``s``, and receives
 ``theta * X + (1 - theta) * s``. Every episode is this one decision: ``step`` terminates. The
 observation is the constant ``[1.0]`` (``Box(0, 1, (1,))``); ``info`` holds the ``exposure``
 and the ``risky_outcome`` drawn.
 
-The optimal exposure is exact: :func:`cptmarl.envs.lottery.cpt_optimal_exposure` for CPT
-parameters, :func:`cptmarl.envs.lottery.ev_optimal_exposure` for a risk-neutral agent (they lie
+The optimal exposure is exact: ``cptmarl.envs.lottery.cpt_optimal_exposure`` for CPT
+parameters, ``cptmarl.envs.lottery.ev_optimal_exposure`` for a risk-neutral agent (they lie
 at opposite ends for every built-in case, see docs/envs.md), so a learner trained on it can be
 checked against theory.
 
@@ -34,8 +34,8 @@ LOTTERY_ID = "cptmarl/Lottery-v0"
 
 
 class LotteryGymEnv(gymnasium.Env):
-    """One case of the lottery (:data:`cptmarl.envs.lottery.LOTTERY_CASES`) as a
-    ``gymnasium.Env``; ``case`` is a case name or a :class:`~cptmarl.envs.lottery.LotteryCase`."""
+    """One case of the lottery (``cptmarl.envs.lottery.LOTTERY_CASES``) as a
+    ``gymnasium.Env``; ``case`` is a case name or a ``LotteryCase``."""
 
     metadata = {"render_modes": []}
 
@@ -61,7 +61,7 @@ class LotteryGymEnv(gymnasium.Env):
 
 
 def register() -> None:
-    """Register :data:`LOTTERY_ID` with Gymnasium (once; calling again does nothing)."""
+    """Register ``LOTTERY_ID`` with Gymnasium (once; calling again does nothing)."""
     if LOTTERY_ID not in gymnasium.envs.registry:
         gymnasium.register(
             id=LOTTERY_ID,

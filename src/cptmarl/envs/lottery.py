@@ -7,14 +7,14 @@ sets an exposure ``theta = (a + 1) / 2`` in [0, 1], and it receives
     R = theta * X + (1 - theta) * s,
 
 so ``theta = 0`` takes the sure amount, ``theta = 1`` the prospect, and values in between a mix.
-``R`` is itself a two-outcome lottery (:func:`case_lottery`), so the CPT value of every action
-is exact (:func:`cptmarl.cpt.cpt_value_batched`), and so are the optima:
+``R`` is itself a two-outcome lottery (``case_lottery``), so the CPT value of every action
+is exact ([`cptmarl.cpt.cpt_value_batched`][]), and so are the optima:
 
-* :func:`ev_optimal_exposure`: ``E[R]`` is linear in ``theta``, so a risk-neutral agent takes
+* ``ev_optimal_exposure``: ``E[R]`` is linear in ``theta``, so a risk-neutral agent takes
   ``theta = 1`` when ``E[X] > s`` and ``theta = 0`` otherwise;
-* :func:`cpt_optimal_exposure`: the global maximiser of ``CPT(R(theta))`` for any parameters.
+* ``cpt_optimal_exposure``: the global maximiser of ``CPT(R(theta))`` for any parameters.
 
-The five cases (:data:`LOTTERY_CASES`) are the fourfold pattern of risk attitudes (gains and
+The five cases (``LOTTERY_CASES``) are the fourfold pattern of risk attitudes (gains and
 losses × high and low probability) and a mixed gamble with a positive expected value. In each,
 ``s`` lies between ``E[X]`` and the TK92 certainty equivalent of ``X``, so the expected-value
 optimum and the TK92 optimum lie at opposite ends of [0, 1] (docs/envs.md has the table).
@@ -96,7 +96,7 @@ def action_to_exposure(action: torch.Tensor) -> torch.Tensor:
 
 
 def exposure_to_action(theta: Any) -> Any:
-    """Inverse of :func:`action_to_exposure` on [0, 1]."""
+    """Inverse of ``action_to_exposure`` on [0, 1]."""
     return theta * 2.0 - 1.0
 
 
@@ -104,7 +104,7 @@ def case_lottery(case: str | LotteryCase, theta: Any) -> tuple[torch.Tensor, tor
     """The lottery ``R = theta X + (1 - theta) s`` of a case at exposure ``theta``.
 
     Args:
-        case: a case name (see :data:`LOTTERY_CASES`) or a :class:`LotteryCase`.
+        case: a case name (see ``LOTTERY_CASES``) or a ``LotteryCase``.
         theta: exposure(s) in [0, 1], a float or a tensor of any shape ``[...]``.
 
     Returns:
@@ -140,7 +140,7 @@ def cpt_optimal_exposure(
     exposures are equally good, the smaller is returned.
 
     Args:
-        case: a case name or :class:`LotteryCase`.
+        case: a case name or ``LotteryCase``.
         params: one CPT parameter set (any reference point).
 
     Returns:
@@ -193,7 +193,8 @@ class LotteryConfig:
 
 
 class LotteryEnv:
-    """Batched risky-choice env; implements :class:`cptmarl.envs.base.MultiAgentEnv`."""
+    """Batched risky-choice env; implements
+    [`cptmarl.envs.base.MultiAgentEnv`][cptmarl.envs.MultiAgentEnv]."""
 
     max_steps = 1
     one_shot = True  # every step is a whole choice: it terminates its episode

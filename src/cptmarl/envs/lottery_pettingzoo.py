@@ -1,6 +1,6 @@
 """The risky-choice lottery as a PettingZoo ``ParallelEnv`` (one decision, numpy in/out).
 
-Same rules as :mod:`cptmarl.envs.lottery`: agent ``k`` faces case ``k``, observes the one-hot
+Same rules as ``cptmarl.envs.lottery``: agent ``k`` faces case ``k``, observes the one-hot
 vector of its case (``Box(0, 1, (n_cases,))``), acts with ``Box(-1, 1, (1,))``, takes exposure
 ``theta = (a + 1) / 2`` to its risky prospect ``X`` and receives ``theta X + (1 - theta) s``.
 An episode is one decision: after ``step`` every agent is terminated and ``agents`` is empty

@@ -31,7 +31,7 @@ _BOX_HINT = "the PettingZoo adapter needs Box action spaces (e.g. continuous_act
 
 
 class PettingZooVectorEnv:
-    """``num_envs`` copies of ``env_fn()`` as one :class:`~cptmarl.envs.base.MultiAgentEnv`."""
+    """``num_envs`` copies of ``env_fn()`` as one [`MultiAgentEnv`][cptmarl.envs.MultiAgentEnv]."""
 
     def __init__(
         self,
@@ -153,5 +153,5 @@ def from_pettingzoo(
     seed: int | None = None,
     max_steps: int | None = None,
 ) -> PettingZooVectorEnv:
-    """Wrap a factory of PettingZoo ``ParallelEnv``\\ s (see :class:`PettingZooVectorEnv`)."""
+    """Wrap a factory of PettingZoo ``ParallelEnv``\\ s (see ``PettingZooVectorEnv``)."""
     return PettingZooVectorEnv(env_fn, num_envs, device, seed, max_steps)

@@ -1,26 +1,27 @@
 """Environments named by import path: your own batched env, any PettingZoo ``ParallelEnv``, or
 any single-agent Gymnasium env with continuous actions.
 
-Besides the built-in names (``auction``, ``tag``, ``spread``), :func:`cptmarl.envs.make_env` —
+Besides the built-in names (``auction``, ``tag``, ``spread``), [`cptmarl.envs.make_env`][] —
 and therefore every config's ``env:``, ``cptmarl train --env``, ``evaluate`` and ``reproduce`` —
 accepts three import-path forms:
 
 * ``package.module:factory`` — ``factory(num_envs=..., device=..., seed=..., **env_kwargs)``
-  returns an object on the batched interface (:class:`cptmarl.envs.base.MultiAgentEnv`). A class
+  returns an object on the batched interface
+  ([`cptmarl.envs.base.MultiAgentEnv`][cptmarl.envs.MultiAgentEnv]). A class
   whose ``__init__`` takes those keywords is a factory too. ``factory`` may be dotted
   (``module:Class.build``).
 * ``pettingzoo:package.module:env_fn`` — ``env_fn(**env_kwargs)`` returns a PettingZoo
   ``ParallelEnv``; ``num_envs`` copies of it run behind
-  :class:`cptmarl.envs.pettingzoo_adapter.PettingZooVectorEnv`. The one key ``max_steps`` of
+  ``cptmarl.envs.pettingzoo_adapter.PettingZooVectorEnv``. The one key ``max_steps`` of
   ``env_kwargs`` goes to the adapter instead (episode length, for envs without ``max_cycles``).
 * ``gymnasium:ENV_ID`` or ``gymnasium:package.module:ENV_ID`` — ``num_envs`` copies of
   ``gymnasium.make(ENV_ID, **env_kwargs)`` (``package.module`` imported first, to register
-  ``ENV_ID``) as one agent, behind :class:`cptmarl.envs.gymnasium_adapter.GymnasiumVectorEnv`;
+  ``ENV_ID``) as one agent, behind ``cptmarl.envs.gymnasium_adapter.GymnasiumVectorEnv``;
   ``max_steps`` of ``env_kwargs`` is the time limit (``max_episode_steps``).
 
 The module is imported with the current working directory on ``sys.path`` (first, as
 ``python -m`` does), so ``--env examples.my_env:make`` works from the folder that holds
-``examples/``. Mistakes are one-line :class:`~cptmarl.errors.UserError`\\ s: a module that is not
+``examples/``. Mistakes are one-line ``UserError``\\ s: a module that is not
 found, a name it lacks, a factory that does not take the keywords, or an object that is not a
 ``MultiAgentEnv`` (naming the attribute it lacks).
 """

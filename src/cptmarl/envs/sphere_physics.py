@@ -2,11 +2,11 @@
 
 VMAS steps a world entity by entity and pair by pair in Python: for Simple Spread with 3 agents
 that is about a hundred small tensor ops per step, a quarter of a rollout's time at 10 copies.
-:class:`SpherePhysics` does the same arithmetic on stacked ``[B, K, 2]`` positions and velocities
+``SpherePhysics`` does the same arithmetic on stacked ``[B, K, 2]`` positions and velocities
 (``K`` entities): action forces, the soft contact forces of every colliding pair, drag, the
 velocity update, the speed limit and the position update, for each substep.
 
-It applies only to the worlds our scenarios build (:func:`unsupported` says why another one is
+It applies only to the worlds our scenarios build (``unsupported`` says why another one is
 not): sphere entities, no joints, friction, gravity, action noise, action scripts or world bounds,
 holonomic agents whose force is their action. Each force is VMAS's elementwise arithmetic in
 VMAS's order, and an agent's contact forces are added in VMAS's order of pairs, so the results
@@ -27,7 +27,7 @@ from vmas.simulator.scenario import BaseScenario
 
 
 def unsupported(world: World, scenario: BaseScenario) -> str | None:
-    """Why :class:`SpherePhysics` cannot step ``world`` exactly as VMAS would; None if it can."""
+    """Why ``SpherePhysics`` cannot step ``world`` exactly as VMAS would; None if it can."""
     if world._joints:
         return "the world has joints"
     if world._linear_friction or world._angular_friction:
@@ -59,7 +59,7 @@ def unsupported(world: World, scenario: BaseScenario) -> str | None:
 
 
 class SpherePhysics:
-    """One ``World.step`` of a supported world (see :func:`unsupported`), batched over entities.
+    """One ``World.step`` of a supported world (see ``unsupported``), batched over entities.
 
     Entity ``k`` is ``world.entities[k]`` (VMAS's order: landmarks, then agents); the agents are
     the movable entities, the last ``N``; an agent's ``P`` contact partners are the entities it

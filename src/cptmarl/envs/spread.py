@@ -152,7 +152,7 @@ class SpreadScenario(SeededScenario):
         return torch.cat(parts, dim=-1)
 
     def observations(self) -> list[torch.Tensor]:
-        """:meth:`observation` of every agent at once (the same numbers, a few ops per step)."""
+        """``observation`` of every agent at once (the same numbers, a few ops per step)."""
         agents = stacked_positions(self.world.agents)  # [B, N, 2]
         vel = torch.stack([a.state.vel for a in self.world.agents], dim=1)
         marks = stacked_positions(self.world.landmarks)  # [B, M, 2]

@@ -3,10 +3,10 @@
 VMAS (``vmas.simulator``) provides the batched physics: ``World`` with ``Agent``/``Landmark``
 entities of ``Sphere`` shape, drag 0.25, dt 0.1, contact force 100 — the constants of the original
 MPE. Our scenarios define the worlds, the initial positions, observations and rewards; the
-wrapper :class:`VmasTaskEnv` drives the world directly (``scenario.env_make_world``,
+wrapper ``VmasTaskEnv`` drives the world directly (``scenario.env_make_world``,
 ``scenario.env_process_action``, ``world.step``) and adds the batched interface of
-:mod:`cptmarl.envs.base` with same-step auto-reset. With ``physics: batched`` (the default) the
-world is stepped by :mod:`cptmarl.envs.sphere_physics` instead, which gives the same numbers.
+``cptmarl.envs.base`` with same-step auto-reset. With ``physics: batched`` (the default) the
+world is stepped by ``cptmarl.envs.sphere_physics`` instead, which gives the same numbers.
 
 Randomness: the initial positions come from the environment's own CPU ``torch.Generator``s.
 With ``seed`` a list of S seeds, the copies form S equal blocks (seed blocks), block k drawing
@@ -54,7 +54,7 @@ BLUE = (0.30, 0.45, 0.85)
 GREY = (0.25, 0.25, 0.25)
 LANDMARK = (0.55, 0.55, 0.55)
 
-#: The ``physics`` option of our VMAS scenarios (see :mod:`cptmarl.envs.sphere_physics`).
+#: The ``physics`` option of our VMAS scenarios (see ``cptmarl.envs.sphere_physics``).
 PHYSICS = ("batched", "vmas")
 
 
@@ -161,7 +161,7 @@ def stacked_positions(entities: list[Any]) -> torch.Tensor:
 
 
 class VmasTaskEnv:
-    """Batched interface (:mod:`cptmarl.envs.base`) around one of our VMAS scenarios."""
+    """Batched interface (``cptmarl.envs.base``) around one of our VMAS scenarios."""
 
     def __init__(
         self,
@@ -300,5 +300,5 @@ class VmasTaskEnv:
     def save_png(
         self, path: str | Path, env_index: int = 0, size_px: int = 400, final: bool = False
     ) -> Path:
-        """Write :meth:`render_rgb` of copy ``env_index`` to ``path`` (PNG)."""
+        """Write ``render_rgb`` of copy ``env_index`` to ``path`` (PNG)."""
         return save_png_array(self.render_rgb(env_index, size_px, final), path)

@@ -1,6 +1,6 @@
 """Figures 1-7 of the paper and our figures 8-11, drawn from the runs' own outputs.
 
-Each curve is the mean over seeds with a shaded 95% bootstrap band (:func:`stats.band`).
+Each curve is the mean over seeds with a shaded 95% bootstrap band (``stats.band``).
 ``make_figure(fig_id, runs, out_dir)`` returns the written paths and a note (empty if complete).
 """
 

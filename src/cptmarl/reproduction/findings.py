@@ -1,7 +1,7 @@
 """The paper's findings as pre-registered statistics with decision rules.
 
-Each :class:`Finding` names the runs (presets) it needs, what it measures and how the verdict
-follows from a 95% bootstrap CI over seeds (see :mod:`cptmarl.reproduction.stats` for the windows,
+Each ``Finding`` names the runs (presets) it needs, what it measures and how the verdict
+follows from a 95% bootstrap CI over seeds (see ``cptmarl.reproduction.stats`` for the windows,
 the settling iteration and the bootstrap). These definitions were written before any result was
 looked at; they are not to be tuned to make a finding pass. The report prints the same text.
 

@@ -1,6 +1,6 @@
 """What a reproduction runs: the figures with the presets each needs, and the budget profiles.
 
-Plain data, imported by the pipeline (:mod:`~cptmarl.reproduction.reproduce`) and the report.
+Plain data, imported by the pipeline (``reproduce``) and the report.
 """
 
 from __future__ import annotations

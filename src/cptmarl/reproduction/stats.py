@@ -3,7 +3,7 @@
 Everything here is deterministic: every bootstrap draws from ``numpy.random.default_rng(seed)``
 with a fixed default seed, so the same runs always give the same report.
 
-Definitions (used by :mod:`cptmarl.reproduction.findings`, fixed before any result was seen):
+Definitions (used by ``cptmarl.reproduction.findings``, fixed before any result was seen):
 
 * **Per-iteration band** — for each iteration, the mean over seeds and a 95% percentile-bootstrap
   CI of that mean (resampling seeds with replacement, ``N_BOOT`` resamples). NaN entries (an

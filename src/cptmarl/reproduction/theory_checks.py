@@ -1,8 +1,8 @@
 """Theory checks of the distributional variant: learned behaviour against what CPT predicts.
 
 These are our findings, not the paper's (the report marks them so). Each compares what the
-learner did with a curve computed exactly by :mod:`cptmarl.theory` (or, for the lottery, by
-:mod:`cptmarl.envs.lottery` from :mod:`cptmarl.cpt`). Definitions and tolerances were written
+learner did with a curve computed exactly by [`cptmarl.theory`][] (or, for the lottery, by
+``cptmarl.envs.lottery`` from [`cptmarl.cpt`][]). Definitions and tolerances were written
 before any theory run was looked at; they are not to be tuned to the outcome.
 
 * **T1′** — distributional risk-neutral bidders (``theory-sym-neutral``, self-play, and
@@ -19,7 +19,7 @@ before any theory run was looked at; they are not to be tuned to the outcome.
   seed, the smallest over cases of (θ − mid) / ((θ_cpt − θ_ev) / 2): > 0.
 * **T6** — the casino (``theory-casino-cpt``, ``theory-casino-neutral``; repeated unfair bets,
   Barberis 2012): a TK92 agent with its reference point at break-even learns the sophisticated
-  CPT policy θ*(round, gain) of :func:`cptmarl.theory.casino_sophisticated_policy` (it bets
+  CPT policy θ*(round, gain) of [`cptmarl.theory.casino_sophisticated_policy`][] (it bets
   after losses, stays out after gains): per seed, mean over rounds 0..T−1 and gains −40..40
   (step 5) of |θ − θ*| < 0.10; a risk-neutral agent never bets: per seed, mean θ over the same
   grid < 0.05.
@@ -28,7 +28,7 @@ before any theory run was looked at; they are not to be tuned to the outcome.
   |bid − BR| / v_max < 2%.
 
 All statistics are per seed; verdicts follow from the 95% bootstrap CI over seeds with the
-same rules as the paper's findings (see :mod:`cptmarl.reproduction.findings`).
+same rules as the paper's findings (see ``cptmarl.reproduction.findings``).
 """
 
 from __future__ import annotations
@@ -243,7 +243,7 @@ def t6_casino(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
 
 
 def build(finding_cls, gt, lt) -> list:
-    """The theory findings (``finding_cls`` = :class:`~cptmarl.reproduction.findings.Finding`)."""
+    """The theory findings (``finding_cls`` = ``Finding``)."""
     ours = "(ours, not the paper's) "
     return [
         finding_cls(

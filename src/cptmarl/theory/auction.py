@@ -7,19 +7,21 @@ bid. A bidder with value ``v`` who bids ``b`` faces the two-outcome lottery
 
 and a CPT bidder ranks bids by the CPT value of that lottery relative to its reference point
 ``params.ref`` (with ``ref > 0`` losing is a loss, and so is a win worth less than ``ref``). All
-values come from :func:`cptmarl.cpt.cpt_value_batched`, the same exact lottery value as
-:func:`cptmarl.cpt.cpt_value`, so gains, losses and the reference point are handled by one code
+values come from [`cptmarl.cpt.cpt_value_batched`][], the same exact lottery value as
+[`cptmarl.cpt.cpt_value`][], so gains, losses and the reference point are handled by one code
 path.
 
-* :func:`best_response`: the global maximiser of that CPT value against ``n_opponents`` who bid
-  ``slope * v`` (``F(b) = min(1, b / (slope * v_max))^n_opponents``), by a grid search over
+* [`best_response`][cptmarl.theory.best_response]: the global maximiser of that CPT value
+  against ``n_opponents`` who bid ``slope * v``
+  (``F(b) = min(1, b / (slope * v_max))^n_opponents``), by a grid search over
   ``[0, min(v, slope * v_max)]`` and a local refinement of the best candidates. Bids above ``v``
   or above the sure-win bid ``slope * v_max`` are dominated and never searched.
-* :func:`symmetric_equilibrium`: ``b(v) = v - int_0^v [w+(G(s)) / w+(G(v))]^(1/alpha) ds``,
-  ``G(s) = (s / v_max)^(N-1)``, the symmetric equilibrium of ``N`` identical CPT bidders with
-  reference point 0 (it solves ``b' = (v - b) / alpha * d/dv ln w+(G(v))``, ``b(0) = 0``), by
-  tanh-sinh quadrature.
-* :func:`bayes_nash_bid`: ``(N - 1) v / N``, the risk-neutral equilibrium.
+* [`symmetric_equilibrium`][cptmarl.theory.symmetric_equilibrium]:
+  ``b(v) = v - int_0^v [w+(G(s)) / w+(G(v))]^(1/alpha) ds``, ``G(s) = (s / v_max)^(N-1)``, the
+  symmetric equilibrium of ``N`` identical CPT bidders with reference point 0 (it solves
+  ``b' = (v - b) / alpha * d/dv ln w+(G(v))``, ``b(0) = 0``), by tanh-sinh quadrature.
+* [`bayes_nash_bid`][cptmarl.theory.bayes_nash_bid]: ``(N - 1) v / N``, the risk-neutral
+  equilibrium.
 
 Every function takes values as a float, a sequence or a tensor and returns float64 tensors of
 the same shape.
@@ -131,7 +133,7 @@ def best_response(
 
     Args:
         values: the bidder's values in ``[0, v_max]``, any shape.
-        params: its :class:`~cptmarl.cpt.CPTParams` (one value per field; ``ref`` any).
+        params: its [`CPTParams`][cptmarl.cpt.CPTParams] (one value per field; ``ref`` any).
         n_opponents: number of opponents (>= 1).
         opponent_slope: opponents bid ``slope * value``; default the Bayes–Nash slope
             ``n / (n + 1)`` of ``N = n + 1`` bidders.
@@ -146,8 +148,9 @@ def best_response(
             (40: the bid to about ``1e-12 * hi / grid``, far below float64's value resolution).
 
     Returns:
-        :class:`BestResponse` ``(bid, cpt_value, win_prob)``, float64 tensors of the values'
-        shape. Where several bids are equally good (e.g. ``v = 0``) the smallest is returned.
+        [`BestResponse`][cptmarl.theory.BestResponse] ``(bid, cpt_value, win_prob)``, float64
+        tensors of the values' shape. Where several bids are equally good (e.g. ``v = 0``) the
+        smallest is returned.
     """
     params = _check_scalar_params(params)
     _check_count("n_opponents", n_opponents, 1)
@@ -256,7 +259,7 @@ def symmetric_equilibrium(
 
     Args:
         values: values in ``[0, v_max]``, any shape.
-        params: :class:`~cptmarl.cpt.CPTParams` with one value per field and ``ref = 0``
+        params: [`CPTParams`][cptmarl.cpt.CPTParams] with one value per field and ``ref = 0``
             (only ``alpha`` and ``w+`` enter: every outcome is a gain).
         n_bidders: ``N >= 2``.
         v_max: values are U(0, v_max).

@@ -14,7 +14,7 @@ import torch
 
 from cptmarl.cpt import CPTParams
 from cptmarl.errors import UserError
-from cptmarl.theory.casino_rules import (
+from cptmarl.theory.casino_lottery import (
     F64,
     CasinoRules,
     casino_plan_value,
@@ -31,7 +31,8 @@ from cptmarl.theory.grid_search import maximise_on_unit_interval
 class PrecommittedPlan(NamedTuple):
     """The best contingent plans from each start gain (float64)."""
 
-    #: exposures ``[B, 2^T - 1]`` in the node order of :func:`casino_plan_lottery`
+    #: exposures ``[B, 2^T - 1]`` in the node order of
+    #: [`casino_plan_lottery`][cptmarl.theory.casino_plan_lottery]
     theta: torch.Tensor
     #: the gain at each node (before its bet), ``[B, 2^T - 1]``
     node_gain: torch.Tensor
@@ -161,7 +162,8 @@ def casino_precommitted_plan(
         start_gains: ``G_0`` values, 1-D ``[B]`` (or a float).
         rounds, p_win, odds, stake: the rules.
         init: optional extra starting plans ``[B, 2^T - 1]`` (e.g. the sophisticated plan,
-            :meth:`SophisticatedCasino.plan`); the result is then at least as good as them.
+            [`SophisticatedCasino.plan`][cptmarl.theory.SophisticatedCasino.plan]); the result is
+            then at least as good as them.
         random_starts, binary_starts, adam_steps, adam_lr, polish, seed: the search (``seed``
             seeds the random starts' own generator).
         grid, zoom_rounds, max_sweeps, sweep_tol: the coordinate ascent (one node's search:
@@ -169,7 +171,8 @@ def casino_precommitted_plan(
             ``sweep_tol`` relative ends it).
 
     Returns:
-        :class:`PrecommittedPlan` ``(theta [B, nodes], node_gain [B, nodes], cpt_value [B])``.
+        [`PrecommittedPlan`][cptmarl.theory.PrecommittedPlan]
+        ``(theta [B, nodes], node_gain [B, nodes], cpt_value [B])``.
     """
     p = scalar_params(params)
     r = casino_rules(rounds, p_win, odds, stake)

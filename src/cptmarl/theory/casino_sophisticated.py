@@ -13,7 +13,7 @@ import torch
 
 from cptmarl.cpt import CPTParams, cpt_value_batched
 from cptmarl.errors import UserError
-from cptmarl.theory.casino_rules import (
+from cptmarl.theory.casino_lottery import (
     F64,
     casino_rules,
     finite_number,
@@ -43,10 +43,14 @@ class SophisticatedCasino:
     """The sophisticated CPT policy of the casino for one parameter set (module docstring).
 
     Construction tabulates the policy of rounds ``1 .. T-1`` over every gain reachable from
-    ``gain_range`` (round ``s`` covers ``[low - s * stake, high + s * odds * stake]``); that
-    takes about 2 s of CPU time for the defaults. Then :meth:`theta`, :meth:`value`,
-    :meth:`final_lottery` and :meth:`plan` answer any round ``t`` and any gain in ``gain_range``
-    or reachable from it by round ``t`` (:meth:`reachable`).
+    ``gain_range`` (round ``s`` covers ``[low - s * stake, high + s * odds * stake]``); that takes
+    about 2 s of CPU time for the defaults. Then
+    [`theta`][cptmarl.theory.SophisticatedCasino.theta],
+    [`value`][cptmarl.theory.SophisticatedCasino.value],
+    [`final_lottery`][cptmarl.theory.SophisticatedCasino.final_lottery] and
+    [`plan`][cptmarl.theory.SophisticatedCasino.plan] answer any round ``t`` and any gain in
+    ``gain_range`` or reachable from it by round ``t``
+    ([`reachable`][cptmarl.theory.SophisticatedCasino.reachable]).
 
     Args:
         params: CPT parameters (one value each; any reference point ``ref``).
@@ -126,7 +130,8 @@ class SophisticatedCasino:
 
     # ---------------------------------------------------------------- public
     def theta(self, round: int, gains: Any) -> torch.Tensor:
-        """``theta*(round, G)``, float64 of the gains' shape (gains: see :meth:`reachable`)."""
+        """``theta*(round, G)``, float64 of the gains' shape (gains: see
+        [`reachable`][cptmarl.theory.SophisticatedCasino.reachable])."""
         g = self._query(round, gains)
         with torch.no_grad():
             theta, _ = self._solve(round, g.reshape(-1))
@@ -143,7 +148,7 @@ class SophisticatedCasino:
     def final_lottery(self, round: int, gains: Any) -> tuple[torch.Tensor, torch.Tensor]:
         """The final-gain lottery from ``(round, G)`` under the sophisticated policy:
         ``(outcomes [..., 2^(T - round)], probs [2^(T - round)])`` (leaf order of
-        :func:`leaf_probs`)."""
+        [`leaf_probs`][cptmarl.theory.leaf_probs])."""
         g = self._query(round, gains)
         with torch.no_grad():
             theta, _ = self._solve(round, g.reshape(-1))
@@ -152,7 +157,8 @@ class SophisticatedCasino:
 
     def plan(self, start_gains: Any) -> torch.Tensor:
         """The sophisticated policy written as a contingent plan from ``G_0``: exposures
-        ``[..., 2^T - 1]`` in the node order of :func:`casino_plan_lottery` (each node's
+        ``[..., 2^T - 1]`` in the node order of
+        [`casino_plan_lottery`][cptmarl.theory.casino_plan_lottery] (each node's
         exposure solved at its exact gain)."""
         g = self._query(0, start_gains)
         T = self.rules.rounds
@@ -297,11 +303,12 @@ def casino_sophisticated_policy(
         gains: the gains of the grid, a 1-D sequence (default -40, -35, ..., 40: the grid of
             ``cptmarl evaluate``'s ``eval/policy.csv``).
         rounds, p_win, odds, stake: the rules.
-        solver_options: options of :class:`SophisticatedCasino` (``gain_step``, ``grid``, ...);
-            ``gain_range`` defaults to the span of ``gains``.
+        solver_options: options of [`SophisticatedCasino`][cptmarl.theory.SophisticatedCasino]
+            (``gain_step``, ``grid``, ...); ``gain_range`` defaults to the span of ``gains``.
 
     Returns:
-        :class:`CasinoPolicy` ``(theta [rounds, G], cpt_value [rounds, G], gains [G])``.
+        [`CasinoPolicy`][cptmarl.theory.CasinoPolicy]
+        ``(theta [rounds, G], cpt_value [rounds, G], gains [G])``.
     """
     g = gain_tensor("gains", range(-40, 41, 5) if gains is None else gains)
     if g.ndim != 1 or g.numel() == 0:
@@ -331,7 +338,8 @@ def casino_sophisticated_theta(
     **solver_options: Any,
 ) -> tuple[float, float]:
     """``(theta*, CPT value)`` of the sophisticated self at one state ``(round, gain)``
-    (builds the later selves' tables around ``gain``; reuse a :class:`SophisticatedCasino`
+    (builds the later selves' tables around ``gain``; reuse a
+    [`SophisticatedCasino`][cptmarl.theory.SophisticatedCasino]
     for many states)."""
     g = finite_number("gain", gain)
     solver_options.setdefault("gain_range", (g, g))

@@ -12,7 +12,7 @@ from collections.abc import Callable
 
 import torch
 
-from cptmarl.theory.casino_rules import F64, TIE_RTOL
+from cptmarl.theory.casino_lottery import F64, TIE_RTOL
 
 
 def maximise_on_unit_interval(
@@ -27,7 +27,7 @@ def maximise_on_unit_interval(
     ``value_of(theta [n, k]) -> values [n, k]``. A ``grid``-point search, then ``zoom_rounds``
     21-point zooms (each 10-fold narrower) around the ``candidates`` best local grid maxima and
     around 0. Returns ``(theta [n], value [n])``; among values within
-    [`TIE_RTOL`][cptmarl.theory.casino_rules.TIE_RTOL] of the best, the smallest theta.
+    ``TIE_RTOL`` of the best, the smallest theta.
     """
     t = torch.linspace(0.0, 1.0, grid, dtype=F64)
     vals = value_of(t.expand(n, grid))
@@ -57,7 +57,7 @@ def maximise_on_unit_interval(
 
 def smallest_tied(theta: torch.Tensor, value: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Per row of ``[n, c]`` candidates: the smallest theta whose value is within
-    [`TIE_RTOL`][cptmarl.theory.casino_rules.TIE_RTOL] of the row's best.
+    ``TIE_RTOL`` of the row's best.
 
     Returns ``(theta [n], value [n])``.
     """

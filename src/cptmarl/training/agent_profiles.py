@@ -19,7 +19,7 @@ PROFILE_KEYS = _CPT_KEYS + _CONST_KEYS + _PWL_KEYS
 
 def parse_agent(entry: Any, where: str) -> AgentRisk:
     """One profile: ``"neutral"``/None, a CPT preset name, a mapping of CPT parameters,
-    ``{policy: ...}`` for a fixed-policy agent (see :func:`parse_policy`), or
+    ``{policy: ...}`` for a fixed-policy agent (see ``parse_policy``), or
     ``{fit: path/to/params.json}``: the parameters ``cptmarl fit`` wrote (docs/fit.md)."""
     from cptmarl.cpt import PRESETS, CPTParams
 

@@ -11,12 +11,12 @@ A key is
 Setting an agent's parameter needs a per-agent list, so a config whose ``agents`` is one profile
 for every agent is first expanded to one entry per agent (the agent count comes from building
 one copy of the env), and a CPT preset name (``tk92``) to its parameter mapping, so that one
-agent's parameter can change alone. :func:`apply_keys` applies keys from the broadest to the
+agent's parameter can change alone. ``apply_keys`` applies keys from the broadest to the
 most specific (whole fields, then their entries, then agent profiles, then agent parameters),
 so ``env_kwargs.n_bidders`` sets the agent count that ``agents[*].lam`` then spans, and
 ``agents[0].lam`` refines an ``agents`` given beside it in any order.
 
-Bad keys are one-line :class:`~cptmarl.errors.UserError`\\ s naming the key and what is allowed.
+Bad keys are one-line ``UserError``\\ s naming the key and what is allowed.
 """
 
 from __future__ import annotations

@@ -24,7 +24,7 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
 
     Writes ``run_dir/eval/summary.json``; for the auction also ``run_dir/eval/bids.csv``
     (seed, agent, value, bid on the grid 0, 1, ..., v_max); for the casino
-    ``run_dir/eval/policy.csv`` (seed, agent, round, gain, theta; :func:`casino_policy_rows`);
+    ``run_dir/eval/policy.csv`` (seed, agent, round, gain, theta; ``casino_policy_rows``);
     with ``render_dir`` (tag/spread) a PNG of the final state of one episode per seed,
     ``render_dir/final_seed{s}.png``.
     """
@@ -109,7 +109,7 @@ CASINO_GAINS = tuple(range(-40, 41, 5))
 
 def casino_policy_rows(learner, env, seeds, names) -> list[dict[str, Any]]:
     """Each agent's noise-free exposure ``theta`` at every state ``(round, gain)`` of the grid
-    rounds ``0 .. T-1`` x :data:`CASINO_GAINS`, as the env would show it that state."""
+    rounds ``0 .. T-1`` x ``CASINO_GAINS``, as the env would show it that state."""
     from cptmarl.envs.casino import action_to_exposure
 
     T, scale = env.config.rounds, env.config.gain_scale

@@ -1,6 +1,6 @@
 """Named presets: the paper's Table 1 rows as training configs (YAML data under ``presets/``).
 
-A preset is a training-config mapping (see :mod:`cptmarl.training.config`) plus three
+A preset is a training-config mapping (see ``cptmarl.training.config``) plus three
 metadata keys that the config loader ignores:
 
 * ``name`` — the preset's name (also its file name, ``presets/<name>.yaml``);
@@ -9,7 +9,7 @@ metadata keys that the config loader ignores:
   ``provenance`` (``cpt_params``: "paper" or "our choice ...", ``setup``: what we chose around it).
 
 A user's config file can name a preset as its base with ``base: <name>`` (resolved by
-:func:`cptmarl.training.config.load_config`), or start from ``cptmarl presets NAME > my.yaml``.
+[`cptmarl.training.config.load_config`][]), or start from ``cptmarl presets NAME > my.yaml``.
 """
 
 from __future__ import annotations

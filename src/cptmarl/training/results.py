@@ -1,7 +1,7 @@
 """Reading a finished run's results and summarising per-seed values with a bootstrap CI.
 
-Shared by the reproduction (:mod:`cptmarl.reproduction.stats` re-exports these) and the sweeps
-(:mod:`cptmarl.sweeps`), so that both read ``metrics.csv`` and the ``eval/`` files and compute
+Shared by the reproduction (``cptmarl.reproduction.stats`` re-exports these) and the sweeps
+(``cptmarl.sweeps``), so that both read ``metrics.csv`` and the ``eval/`` files and compute
 CIs in one way. Every bootstrap draws from ``numpy.random.default_rng(seed)`` with a fixed default
 seed, so the same runs always give the same numbers.
 """

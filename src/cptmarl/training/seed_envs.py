@@ -1,7 +1,7 @@
 """Every seed's env copies of a run, reset and stepped in the learner's stacked layout.
 
 With a built-in VMAS env (``tag``, ``spread``) the S seeds' E copies are one env of S seed
-blocks (:mod:`cptmarl.envs.vmas_scenario`), so a step is one batched call whatever S is. Any
+blocks (``cptmarl.envs.vmas_scenario``), so a step is one batched call whatever S is. Any
 other env is one object per seed, stepped in turn. Either way seed ``s``'s copies draw only
 from that seed's generator, so both give the same numbers (``tests/test_seed_envs.py``).
 
@@ -94,7 +94,7 @@ class SeedEnvs:
 
     def endowment(self) -> torch.Tensor | None:
         """``[S, E, N]``: each copy's endowment in its current episode (the envs' optional
-        ``endowment()``, see :mod:`cptmarl.envs.base`); None for envs that report none."""
+        ``endowment()``, see ``cptmarl.envs.base``); None for envs that report none."""
         if not callable(getattr(self.envs[0], "endowment", None)):
             return None
         return self._by_seed([env.endowment() for env in self.envs]).to(torch.float32)

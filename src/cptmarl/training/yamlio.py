@@ -3,7 +3,7 @@
 PyYAML implements YAML 1.1, whose resolver reads ``3e-4`` and ``1e6`` as *strings* (1.1 floats
 need a dot and a signed exponent), ``010`` as octal 8, ``1:30`` as the base-60 integer 90,
 ``2024-01-01`` as a date and ``yes``/``no``/``on``/``off`` as booleans. Every YAML file and
-``--set`` value cptmarl reads goes through :class:`Yaml12Loader` instead, which resolves plain
+``--set`` value cptmarl reads goes through ``Yaml12Loader`` instead, which resolves plain
 scalars by the YAML 1.2 core schema (https://yaml.org/spec/1.2.2/#1032-tag-resolution):
 
 * null: ``null Null NULL ~`` and the empty value;
@@ -15,7 +15,7 @@ scalars by the YAML 1.2 core schema (https://yaml.org/spec/1.2.2/#1032-tag-resol
   ``-2.5E+3``, ``.5``, ``1.``), ``[-+]?.inf`` and ``.nan`` (any of their three spellings);
 * anything else is a string (no timestamps, no base 60, no ``_`` digit separators).
 
-Explicit tags keep working (``!!str 1``, ``!!float 1``). :class:`Yaml12Dumper` quotes strings
+Explicit tags keep working (``!!str 1``, ``!!float 1``). ``Yaml12Dumper`` quotes strings
 that a 1.2 or a 1.1 reader would read as something else, so written configs read back unchanged.
 """
 
@@ -140,7 +140,7 @@ def load_path(path: str | Path) -> Any:
 
 
 def dumps(data: Any, **kwargs: Any) -> str:
-    """YAML text that :func:`loads` reads back as ``data`` (``sort_keys=False`` by default)."""
+    """YAML text that ``loads`` reads back as ``data`` (``sort_keys=False`` by default)."""
     kwargs.setdefault("sort_keys", False)
     return yaml.dump(data, Dumper=Yaml12Dumper, **kwargs)
 

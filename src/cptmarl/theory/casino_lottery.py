@@ -24,7 +24,7 @@ TIE_RTOL = 1e-12
 
 
 class CasinoRules(NamedTuple):
-    """The casino's rules (see the module docstring); validated by :func:`casino_rules`."""
+    """The casino's rules (see the module docstring); validated by ``casino_rules``."""
 
     rounds: int = 4
     p_win: float = 0.48
@@ -35,7 +35,8 @@ class CasinoRules(NamedTuple):
 def casino_rules(
     rounds: Any = 4, p_win: Any = 0.48, odds: Any = 1.0, stake: Any = 10.0
 ) -> CasinoRules:
-    """Validated :class:`CasinoRules`; a bad value raises a one-line :class:`UserError`."""
+    """Validated [`CasinoRules`][cptmarl.theory.CasinoRules]; a bad value raises a one-line
+    ``UserError``."""
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 1:
         raise UserError(f"rounds must be an integer >= 1, got {rounds!r}")
     if rounds > 10:
@@ -93,7 +94,8 @@ def leaf_probs(rounds: int, p_win: float) -> torch.Tensor:
     """Probabilities of the ``2^rounds`` win/loss histories, float64 ``[2^rounds]``.
 
     Leaf ``k``'s binary digits, most significant first, are the rounds' outcomes (0 = win,
-    1 = loss), so leaf 0 wins every round: the order of :func:`casino_plan_lottery`.
+    1 = loss), so leaf 0 wins every round: the order of
+    [`casino_plan_lottery`][cptmarl.theory.casino_plan_lottery].
     """
     probs = torch.ones(1, dtype=F64)
     for _ in range(rounds):
@@ -122,7 +124,7 @@ def casino_plan_lottery(
 
     Returns:
         ``(outcomes, probs)``: the final gains ``[..., 2^rounds]`` (leaf order of
-        :func:`leaf_probs`) and their probabilities ``[2^rounds]``.
+        [`leaf_probs`][cptmarl.theory.leaf_probs]) and their probabilities ``[2^rounds]``.
     """
     r = casino_rules(rounds, p_win, odds, stake)
     plan = torch.as_tensor(plan, dtype=F64)
@@ -152,7 +154,8 @@ def casino_plan_value(
     stake: float = 10.0,
 ) -> torch.Tensor:
     """Exact CPT value (relative to ``params.ref``) of a plan's final gain, ``[...]``
-    (differentiable in the plan; see :func:`casino_plan_lottery` for the layout)."""
+    (differentiable in the plan; see [`casino_plan_lottery`][cptmarl.theory.casino_plan_lottery] for
+    the layout)."""
     outcomes, probs = casino_plan_lottery(
         start_gain, plan, rounds=rounds, p_win=p_win, odds=odds, stake=stake
     )
