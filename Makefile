@@ -11,7 +11,7 @@ LATEST     ?= .venv-latest
 LATEST_BIN := $(LATEST)/bin
 TORCH      := torch==2.13.0
 
-.PHONY: demo test docs test-latest lock lint format bench bench-peers bench-gpu clean
+.PHONY: demo test test-slow docs test-latest lock lint format bench bench-peers bench-gpu clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -23,10 +23,19 @@ $(STAMP): pyproject.toml $(LOCK)
 demo: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/cptmarl reproduce --profile quick --jobs 2 --out runs/quick
 
+# The suite on TEST_WORKERS processes (pytest-xdist), one torch thread each; --dist loadscope
+# keeps each test file on one worker, so a file's module fixtures (a trained run, the built docs
+# site, the wheel, the Ray cluster) are made once. TEST_WORKERS=0: one process, as before.
+TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	OMP_NUM_THREADS=1 $(BIN)/pytest
+	OMP_NUM_THREADS=1 $(BIN)/pytest -n $(TEST_WORKERS) --dist loadscope
+
+# The slow tests (@pytest.mark.slow: learning at the presets' budgets, minutes each), which
+# `make test` and CI leave out.
+test-slow: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow -n $(TEST_WORKERS) --dist loadscope
 
 # The docs site (mkdocs.yml: docs/*.md and the API reference from the docstrings) into site/;
 # --strict: any warning (a broken link, a docstring mkdocstrings cannot read) fails the build.
