@@ -68,17 +68,22 @@ lint: $(STAMP)
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
+# Every results file in benchmarks/results/ but the one-off records (paper_profile_repeat.*,
+# paper_profile_slices.md, paper-profile-run/: a given reproduction's), gpu.md (make bench-gpu)
+# and peers*.md (make bench-peers). benchmarks/README.md lists them.
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/cpt_estimate.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/envs.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/rollout.py
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compile.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compiled_adam.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/quantile_loss.py
 	$(BIN)/python benchmarks/allocator.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json --measured benchmarks/results/paper-profile-run
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/fit.py
 
 # The CUDA tests and GPU timings into benchmarks/results/gpu.md ("not measured" without a GPU).
 bench-gpu: $(STAMP)

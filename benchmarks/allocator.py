@@ -32,7 +32,7 @@ import torch
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 from cptmarl.training.allocator import OPT_OUT  # noqa: E402
 
@@ -134,7 +134,7 @@ def main() -> None:
         "",
     ]
     out = HERE / "results" / "allocator.md"
-    out.write_text("\n".join(lines))
+    write_results(out, lines, echo=False)
     print(f"wrote {out}")
 
 

@@ -28,7 +28,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 from cptmarl.training.config import load_config  # noqa: E402
 from cptmarl.training.io import atomic_torch_save, save_checkpoint  # noqa: E402
@@ -155,8 +155,7 @@ def main() -> None:
         f"{100 * worst:.1f}% ({'met' if worst <= 0.05 else 'NOT met'}).",
         "",
     ]
-    args.out.write_text("\n".join(lines))
-    print("\n".join(lines))
+    write_results(args.out, lines)
 
 
 if __name__ == "__main__":

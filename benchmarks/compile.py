@@ -25,7 +25,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 #: the paper profile's kinds of update, as PRESET or PRESET:SEEDS (default: the preset's
 #: seeds): Spread and Tag (cpt, maddpg, 5 seeds), the peers' work (Spread, maddpg, 1 seed), the
@@ -159,7 +159,7 @@ def main() -> None:
         ),
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
+    write_results(args.out, lines, echo=False)
     print(f"written to {args.out}")
 
 

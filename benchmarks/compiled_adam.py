@@ -25,7 +25,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 PRESETS = ("spread-moderate", "spread-moderate-distance-distributional", "theory-br-cpt")
 
@@ -126,7 +126,7 @@ def main() -> None:
         "|---|---|---|---|---|",
         *rows,
     ]
-    args.out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    write_results(args.out, lines, echo=False)
     print(f"wrote {args.out}")
 
 

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import torch
-from machine import cpu_model
+from harness import cpu_model, write_results
 
 from cptmarl.cpt import CPTParams, cpt_estimate, stack_params, utility, weight_gain, weight_loss
 
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     ]
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines))
+    write_results(out, lines, echo=False)
     print(f"wrote {out}")
     return 0
 

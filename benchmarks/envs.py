@@ -23,7 +23,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 from cptmarl.envs import make_env  # noqa: E402
 
@@ -167,7 +167,7 @@ def main() -> None:
     lines += notes
     lines.append("")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines))
+    write_results(args.out, lines, echo=False)
     print(f"wrote {args.out}", file=sys.stderr)
 
 

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 import torch
-from machine import cpu_model
+from harness import cpu_model, write_results
 
 from cptmarl.fit import ModelSpec, fit, load_data, recover, tk92_table3
 from cptmarl.fit.tk92 import PUBLISHED
@@ -211,7 +211,7 @@ def main() -> int:
         "",
     ]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines))
+    write_results(args.out, lines, echo=False)
     print(f"written {args.out}")
     return 0
 

@@ -10,7 +10,6 @@ them. The ratio of the code's time to that is how far it is from its matmul limi
 from __future__ import annotations
 
 import queue
-import statistics
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -93,46 +92,6 @@ def replay_pass(calls: list[MatmulCall]) -> Callable[[], None]:
             op(*args, **kwargs)
 
     return one_pass
-
-
-def interleaved_rounds(
-    fns: list[Callable[[], Any]], repeats: int, rounds: int = 5
-) -> list[list[float]]:
-    """Mean seconds per call of each of ``fns`` in each of ``rounds`` rounds of ``repeats``
-    calls (after a warm-up), the rounds taken in turn (round 1 of each, then round 2 of each,
-    ...), so that every function is timed across the same stretch of the machine's time: on a
-    host whose speed drifts, one timed after another would compare a fast minute with a slow
-    one. Returns ``[function][round]``."""
-    for fn in fns:
-        for _ in range(10):
-            fn()
-    times: list[list[float]] = [[] for _ in fns]
-    for _ in range(rounds):
-        for i, fn in enumerate(fns):
-            t0 = time.perf_counter()
-            for _ in range(repeats):
-                fn()
-            times[i].append((time.perf_counter() - t0) / repeats)
-    return times
-
-
-def interleaved_best_of(fns: list[Callable[[], Any]], repeats: int, rounds: int = 5) -> list[float]:
-    """``best_of`` for several functions at once, their rounds taken in turn
-    (``interleaved_rounds``)."""
-    return [min(t) for t in interleaved_rounds(fns, repeats, rounds)]
-
-
-def paired_ratio(num: list[float], den: list[float]) -> float:
-    """Median over rounds of ``num[r] / den[r]``, two functions' times from the same rounds of
-    ``interleaved_rounds``: a ratio of times taken side by side, which the host's drift
-    moves less than a ratio of two best rounds that may come from different minutes."""
-    return statistics.median(a / b for a, b in zip(num, den, strict=True))
-
-
-def best_of(fn: Callable[[], Any], repeats: int, rounds: int = 5) -> float:
-    """Best mean seconds per call over ``rounds`` rounds of ``repeats`` calls (after a warm-up):
-    the least disturbed estimate, used on both sides of a ratio."""
-    return interleaved_best_of([fn], repeats, rounds)[0]
 
 
 def _timed(passes, g: int, repeats: int) -> tuple[float, float, int, float]:

@@ -22,15 +22,15 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import (  # noqa: E402
-    best_of,
+from gemm_replay import record_matmuls, replay_pass  # noqa: E402
+from harness import (  # noqa: E402
+    cpu_model,
+    interleaved_best_of,
     interleaved_rounds,
     paired_ratio,
-    record_matmuls,
-    replay_pass,
+    write_results,
 )
 from loop_maddpg import LoopMADDPG  # noqa: E402
-from machine import cpu_model  # noqa: E402
 
 from cptmarl.agents.distributional import DistributionalCPTMADDPG  # noqa: E402
 from cptmarl.agents.maddpg import CPTMADDPG, LearnerSpec  # noqa: E402
@@ -176,7 +176,6 @@ def lever_rows(B: int, repeats: int) -> list[str]:
             ).update
         ),
     }
-    times: dict[str, list[float]] = {k: [] for k in arms}
     first_call: dict[str, float] = {}
     updates = {}
     for name, build in arms.items():
@@ -184,13 +183,12 @@ def lever_rows(B: int, repeats: int) -> list[str]:
         t0 = time.perf_counter()
         updates[name](batch)
         first_call[name] = time.perf_counter() - t0
-    for _ in range(3):  # interleaved rounds: the machine's drift hits every arm alike
-        for name, fn in updates.items():
-            times[name].append(best_of(lambda fn=fn: fn(batch), repeats, rounds=2))
-    base = min(times["as shipped (fused Adam)"])
+    fns = [lambda fn=fn: fn(batch) for fn in updates.values()]
+    best = dict(zip(updates, interleaved_best_of(fns, repeats, rounds=3), strict=True))
+    base = best["as shipped (fused Adam)"]
     rows = []
     for name in arms:
-        t = min(times[name])
+        t = best[name]
         rows.append(
             f"| {name} | {torch.get_num_threads()} | {t * 1e3:.2f} | {t / base:.2f} | "
             f"{first_call[name]:.1f} |"
@@ -381,7 +379,7 @@ def main() -> None:
             ]
             print(lines[-1])
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
+    write_results(args.out, lines, echo=False)
     print(f"written to {args.out}")
 
 

@@ -72,7 +72,7 @@ from gemm_replay import (  # noqa: E402
     record_matmuls,
     replay_pass,
 )
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 from paper_profile_runs import (  # noqa: E402
     TARGET_RATIO,
     TimeSplit,
@@ -293,7 +293,7 @@ def main() -> None:
             "|---|---|---|---|---|---|---|---|",
             *slice_rows(args.presets or [], args.slice),
         ]
-        out.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        write_results(out, lines, echo=False)
         print(f"wrote {out}")
         return
 
@@ -433,9 +433,7 @@ def main() -> None:
     lines += beside_lines(presets, args.measured)
     lines += during_lines(presets, args.measured)
     lines += breakdown_lines(presets, floors, args.measured)
-    tmp = args.out.with_name(args.out.name + ".tmp")
-    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
-    tmp.replace(args.out)
+    write_results(args.out, lines, echo=False)
     print("\n".join(lines[-4:]))
     print(f"wrote {args.out}")
 

@@ -25,7 +25,7 @@ import torch
 
 torch.set_num_threads(1)
 
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent
 N_COPIES = 64
@@ -114,8 +114,7 @@ def main() -> None:
         "learner in the main process and only 2 cores, worker processes have nothing to win; "
         "on many idle cores and an expensive env they would.",
     ]
-    args.out.write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    write_results(args.out, lines)
 
 
 if __name__ == "__main__":

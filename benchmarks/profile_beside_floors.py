@@ -38,7 +38,8 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from gemm_replay import best_of, replay_pass  # noqa: E402
+from gemm_replay import replay_pass  # noqa: E402
+from harness import best_of  # noqa: E402
 from paper_profile import record_config_update  # noqa: E402
 
 from cptmarl.errors import UserError  # noqa: E402

@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 from cptmarl.agents.distributional import _pairwise_quantile_huber, quantile_levels  # noqa: E402
 
@@ -88,7 +88,7 @@ def main() -> None:
         "",
     ]
     out = Path(__file__).resolve().parent / "results" / "quantile_loss.md"
-    out.write_text("\n".join(lines))
+    write_results(out, lines, echo=False)
     print(f"wrote {out}")
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 from cptmarl.training.config import load_config  # noqa: E402
 from cptmarl.training.runner import Trainer  # noqa: E402
@@ -94,7 +94,7 @@ def main() -> None:
         )
         print(lines[-1], flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
+    write_results(args.out, lines, echo=False)
     print(f"written to {args.out}")
 
 

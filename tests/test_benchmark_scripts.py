@@ -85,7 +85,7 @@ def test_paper_profile_floors_file_must_hold_every_preset(tmp_path):
 
 def test_interleaved_best_of_takes_the_rounds_in_turn():
     order = []
-    interleaved_best_of = _benchmark("gemm_replay").interleaved_best_of
+    interleaved_best_of = _benchmark("harness").interleaved_best_of
     best = interleaved_best_of([lambda: order.append("a"), lambda: order.append("b")], 2, 3)
     assert len(best) == 2 and all(0.0 <= b < 1.0 for b in best)
     # after 10 warm-up calls each: a a b b, three times
@@ -93,14 +93,14 @@ def test_interleaved_best_of_takes_the_rounds_in_turn():
 
 
 def test_paired_ratio_is_the_median_of_the_rounds_ratios():
-    gemm_replay = _benchmark("gemm_replay")
-    rounds = gemm_replay.interleaved_rounds([lambda: None, lambda: sum(range(2000))], 5, 4)
+    harness = _benchmark("harness")
+    rounds = harness.interleaved_rounds([lambda: None, lambda: sum(range(2000))], 5, 4)
     assert [len(r) for r in rounds] == [4, 4]
     # a slow round on both sides leaves the paired ratio alone; best / best would mix rounds
     num, den = [2.0, 20.0, 2.2, 2.4], [1.0, 10.0, 2.0, 1.0]
-    assert gemm_replay.paired_ratio(num, den) == 2.0  # median of 2, 2, 1.1, 2.4
+    assert harness.paired_ratio(num, den) == 2.0  # median of 2, 2, 1.1, 2.4
     with pytest.raises(ValueError):
-        gemm_replay.paired_ratio([1.0], [1.0, 2.0])
+        harness.paired_ratio([1.0], [1.0, 2.0])
 
 
 def test_gemm_signature_groups_runs_with_the_same_matmuls():
