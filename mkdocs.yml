@@ -66,6 +66,8 @@ validation:
 nav:
   - Home: index.md
   - Guide:
+      - Using it: usage.md
+      - Architecture: architecture.md
       - CPT: cpt.md
       - Environments: envs.md
       - Theory: theory.md
@@ -75,6 +77,7 @@ nav:
       - Fitting to people: fit.md
       - Development: development.md
   - Results:
+      - Summary: results.md
       - Paper profile: reproduction/README.md
       - Paper profile report: reproduction/report.md
       - Theory checks: theory-checks/README.md
