@@ -11,7 +11,7 @@ LATEST     ?= .venv-latest
 LATEST_BIN := $(LATEST)/bin
 TORCH      := torch==2.13.0
 
-.PHONY: demo test docs test-latest lock lint format bench bench-peers bench-gpu clean
+.PHONY: demo test test-slow docs test-latest lock lint format bench bench-peers bench-gpu clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -23,10 +23,19 @@ $(STAMP): pyproject.toml $(LOCK)
 demo: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/cptmarl reproduce --profile quick --jobs 2 --out runs/quick
 
+# The suite on TEST_WORKERS processes (pytest-xdist), one torch thread each; --dist loadscope
+# keeps each test file on one worker, so a file's module fixtures (a trained run, the built docs
+# site, the wheel, the Ray cluster) are made once. TEST_WORKERS=0: one process, as before.
+TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
-	OMP_NUM_THREADS=1 $(BIN)/pytest
+	OMP_NUM_THREADS=1 $(BIN)/pytest -n $(TEST_WORKERS) --dist loadscope
+
+# The slow tests (@pytest.mark.slow: learning at the presets' budgets, minutes each), which
+# `make test` and CI leave out.
+test-slow: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow -n $(TEST_WORKERS) --dist loadscope
 
 # The docs site (mkdocs.yml: docs/*.md and the API reference from the docstrings) into site/;
 # --strict: any warning (a broken link, a docstring mkdocstrings cannot read) fails the build.
@@ -59,17 +68,22 @@ lint: $(STAMP)
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
+# Every results file in benchmarks/results/ but the one-off records (paper_profile_repeat.*,
+# paper_profile_slices.md, paper-profile-run/: a given reproduction's), gpu.md (make bench-gpu)
+# and peers*.md (make bench-peers). benchmarks/README.md lists them.
 bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/cpt_estimate.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/envs.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/rollout.py
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compile.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compiled_adam.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/quantile_loss.py
 	$(BIN)/python benchmarks/allocator.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/paper_profile.py --floors benchmarks/results/paper_profile.json --measured benchmarks/results/paper-profile-run
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/fit.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/verify.py
 
 # The CUDA tests and GPU timings into benchmarks/results/gpu.md ("not measured" without a GPU).

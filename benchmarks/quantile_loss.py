@@ -3,7 +3,7 @@
     python benchmarks/quantile_loss.py
 
 Compiled updates of quantile critics use
-:func:`cptmarl.agents.distributional._pairwise_quantile_huber`, whose value is the loss and
+``cptmarl.agents.distributional._pairwise_quantile_huber``, whose value is the loss and
 whose gradient is its analytic gradient, both reductions of one pass over the ``M x M'`` pairs.
 The form it replaced lets autograd differentiate the pairwise loss, which makes inductor loop
 over the pairs a second time. Both are compiled as an update compiles them (``torch.func``,
@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from machine import cpu_model  # noqa: E402
+from harness import cpu_model, write_results  # noqa: E402
 
 from cptmarl.agents.distributional import _pairwise_quantile_huber, quantile_levels  # noqa: E402
 
@@ -88,7 +88,7 @@ def main() -> None:
         "",
     ]
     out = Path(__file__).resolve().parent / "results" / "quantile_loss.md"
-    out.write_text("\n".join(lines))
+    write_results(out, lines, echo=False)
     print(f"wrote {out}")
 
 
