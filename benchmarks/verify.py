@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import torch
-from machine import cpu_model
+from harness import cpu_model, write_results
 
 from cptmarl.training.config import load_config
 from cptmarl.training.runner import train
@@ -97,8 +97,7 @@ def main() -> int:
             f"| {g['seed']} | {g['epsilon_ce']:.3f} [{g['ce_ci_low']:.3f}, "
             f"{g['ce_ci_high']:.3f}] | {e['epsilon_ce']:.3f} | {'yes' if inside else 'no'} |"
         )
-    args.out.write_text("\n".join(lines) + "\n")
-    print(f"written to {args.out}")
+    write_results(args.out, lines)
     return 0
 
 
