@@ -26,7 +26,20 @@ ALLOWED = {
     "training": {"agents", "cpt", "envs", "theory", "fit"},
     "reproduction": {"training", "agents", "cpt", "envs", "theory"},
     "sweeps": {"training", "agents", "cpt", "envs", "theory"},
-    "commands": {"reproduction", "sweeps", "training", "agents", "cpt", "envs", "theory", "fit"},
+    # how far learned agents are from their CPT best responses: trains and evaluates through
+    # training, checks against theory
+    "verify": {"training", "agents", "cpt", "envs", "theory"},
+    "commands": {
+        "reproduction",
+        "sweeps",
+        "verify",
+        "training",
+        "agents",
+        "cpt",
+        "envs",
+        "theory",
+        "fit",
+    },
     "cli": {"commands"},
 }
 #: Modules every layer may import.
