@@ -17,7 +17,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "method), by_observation.csv, report.md and epsilon.png. Each agent is judged by its "
         "own CPT profile (neutral agents by the mean) unless --as names another.",
     )
-    p.add_argument("run_dir", type=directory_path, metavar="RUN")
+    p.add_argument(
+        "run_dir",
+        type=directory_path,
+        metavar="RUN",
+        help="a run directory, or a reproduction folder (its runs/*: every run in one table)",
+    )
     p.add_argument(
         "--agents",
         type=whole_number,
@@ -69,8 +74,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cptmarl.verify import verify_run
+    from cptmarl.verify import verify_reproduction, verify_run
 
+    options = {
+        "agents": args.agents,
+        "judge": args.judge,
+        "method": args.method,
+        "samples": args.samples,
+        "n_obs": args.n_obs,
+        "n_actions": args.n_actions,
+        "learned_iterations": args.iterations,
+        "learned_seeds": args.br_seeds,
+        "threads": args.threads,
+    }
+    log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
+    if (
+        not (Path(args.run_dir) / "config.yaml").is_file()
+        and (Path(args.run_dir) / "runs").is_dir()
+    ):
+        result = verify_reproduction(args.run_dir, out=args.out, log=log, **options)
+        print(f"{len(result['rows'])} rows, {len(result['skipped'])} runs not verified")
+        print(f"written to {result['out']}")
+        return 0
     summary = verify_run(
         args.run_dir,
         agents=args.agents,

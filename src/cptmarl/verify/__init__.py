@@ -1,6 +1,7 @@
 """cptmarl.verify: how far each learned agent is from its CPT best response, in any game.
 
 - [`verify_run`][cptmarl.verify.run.verify_run]: a finished run's ε table (``cptmarl verify``);
+  [`verify_reproduction`][cptmarl.verify.run.verify_reproduction]: every run of a reproduction;
 - [`grid_epsilon`][cptmarl.verify.grid.grid_epsilon]: grid best responses in one-shot games, on
   common random numbers, selected and scored on independent sample sets;
 - [`exact_auction_epsilon`][cptmarl.verify.exact.exact_auction_epsilon]: the auction against
@@ -13,7 +14,7 @@ docs/verify.md explains what ε means for CPT agents and how each method estimat
 
 from cptmarl.verify.exact import ExactEpsilon, exact_auction_epsilon
 from cptmarl.verify.grid import GridEpsilon, grid_epsilon
-from cptmarl.verify.run import METHODS, verify_run
+from cptmarl.verify.run import METHODS, verify_reproduction, verify_run
 
 __all__ = [
     "METHODS",
@@ -21,5 +22,6 @@ __all__ = [
     "GridEpsilon",
     "exact_auction_epsilon",
     "grid_epsilon",
+    "verify_reproduction",
     "verify_run",
 ]

@@ -29,7 +29,8 @@ def write_report(
         f"# cptmarl verify: {summary['run']}",
         "",
         f"Env `{config.env}`, variant `{config.variant}`, policy of iteration "
-        f"{summary['policy_iteration']}, seeds {', '.join(str(s) for s in config.seeds)}. "
+        f"{summary['policy_iteration']} (from its {summary.get('policy_source', 'checkpoint')}), "
+        f"seeds {', '.join(str(s) for s in config.seeds)}. "
         f"Judge: {summary['judge']}. ε is the judge's value of its best response minus that of "
         "the policy (utility units); ε_CE is the same in certainty equivalents (money units).",
         "",
@@ -105,3 +106,40 @@ def write_figure(
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path).name
+
+
+def write_reproduction_report(
+    path: Path, folder: Path, rows: list[dict[str, Any]], skipped: list[tuple[str, str]]
+) -> None:
+    """The ε table of a whole reproduction: per run, agent and method, the seeds' mean and worst
+    ε_CE and the worst seed's CI; then the runs that could not be verified, and why."""
+    lines = [
+        f"# ε of every run: {folder}",
+        "",
+        "How far each learned agent is from its CPT best response, judged by its own profile "
+        "(neutral agents by the mean): ε_CE in certainty-equivalent (money) units, from "
+        "`cptmarl verify` (docs/verify.md). Each run's own table, with every seed, is in "
+        "`runs/<run>/report.md`; all rows in `epsilon.csv`.",
+        "",
+        "| run | agent | method | seeds | mean ε_CE | worst seed | its ε_CE [95% CI] |",
+        "|---|---|---|---:|---:|---:|---|",
+    ]
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in rows:
+        groups[(r["run"], r["agent"], r["method"])].append(r)
+    for (run, agent, method), rs in groups.items():
+        worst = max(rs, key=lambda r: float(r["epsilon_ce"]))
+        mean = sum(float(r["epsilon_ce"]) for r in rs) / len(rs)
+        ci = (
+            f"[{_fmt(worst['ce_ci_low'])}, {_fmt(worst['ce_ci_high'])}]"
+            if method != "exact"
+            else "(exact)"
+        )
+        lines.append(
+            f"| {run} | {agent} | {method} | {len(rs)} | {_fmt(mean)} | {worst['seed']} | "
+            f"{_fmt(worst['epsilon_ce'])} {ci} |"
+        )
+    if skipped:
+        lines += ["", "## Not verified", ""]
+        lines += [f"- `{run}`: {why}" for run, why in skipped]
+    atomic_write_text(path, "\n".join(lines) + "\n")

@@ -173,7 +173,8 @@ def verify_run(
     log = log or (lambda _msg: None)
     if not (run_dir / "config.yaml").is_file():
         raise UserError(f"{str(run_dir)!r} is not a run directory (no config.yaml)")
-    if not (run_dir / "finished.json").is_file():
+    kept = _kept_without_checkpoints(run_dir)
+    if kept is None and not (run_dir / "finished.json").is_file():
         raise UserError(
             f"run {str(run_dir)!r} is not finished (no finished.json); finish it with "
             f"cptmarl train --out {run_dir} --resume, then verify it"
@@ -190,7 +191,28 @@ def verify_run(
         isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
     ):
         raise UserError(f"--threads must be an integer >= 1, got {threads!r}")
-    config, setup, policy = load_trained(run_dir)
+    if kept is not None:  # a committed run: its policy from its evaluation table
+        from cptmarl.training.runner import build
+        from cptmarl.verify.tabulated import tabulated_joint_policy
+
+        if method == "learned":
+            raise UserError(
+                f"{str(run_dir)!r} keeps no checkpoints, only {kept}: the learned method "
+                "needs the actors; train the run again to use it"
+            )
+        config = _kept_config(run_dir)
+        setup = build(config)
+        env = setup.envs[0]
+        joint = tabulated_joint_policy(
+            run_dir, config.env, list(config.seeds), setup.agent_names, setup.learner.A, env
+        )
+        source = f"{kept} (linear between integer values)" if config.env == "auction" else kept
+        policy_iteration = int(config.iterations)
+    else:
+        config, setup, policy = load_trained(run_dir)
+        joint = learner_joint_policy(setup.learner)
+        source = "checkpoint"
+        policy_iteration = int(policy["iteration"])
     if threads is not None:
         config = dataclasses.replace(config, threads=threads)  # the learned BRs' too
         torch.set_num_threads(threads)
@@ -200,7 +222,6 @@ def verify_run(
     out = Path(out) if out is not None else run_dir / "verify"
     rows: list[dict[str, Any]] = []
     by_obs: list[dict[str, Any]] = []
-    joint = learner_joint_policy(setup.learner)
     for i in chosen:
         label, params = judged if judged is not None else _own_judge(risks[i])
         objective = "mean" if is_mean_judge(params) else "cpt"
@@ -240,7 +261,8 @@ def verify_run(
                 by_obs.extend(_obs_rows(s, common, grid, r))
     summary = {
         "run": str(run_dir),
-        "policy_iteration": int(policy["iteration"]),
+        "policy_iteration": policy_iteration,
+        "policy_source": source,
         "agents": [names[i] for i in chosen],
         "judge": judge or "own",
         "method": method,
@@ -251,6 +273,24 @@ def verify_run(
     }
     _write(out, rows, by_obs, summary, config)
     return summary
+
+
+def _kept_without_checkpoints(run_dir: Path) -> str | None:
+    """The evaluation table a run without checkpoints keeps its one-shot policy in (a committed
+    reproduction's run), or None."""
+    from cptmarl.training.config import load_config
+    from cptmarl.verify.tabulated import TABLES, has_policy_table
+
+    if (run_dir / "checkpoints").is_dir():
+        return None
+    env = load_config(run_dir / "config.yaml").env
+    return TABLES[env] if has_policy_table(run_dir, env) else None
+
+
+def _kept_config(run_dir: Path) -> Any:
+    from cptmarl.training.config import load_config
+
+    return load_config(run_dir / "config.yaml")
 
 
 def _choose_agents(agents: Sequence[int] | None, risks: list[Any], names: list[str]) -> list[int]:
@@ -358,3 +398,45 @@ def _write(out: Path, rows, by_obs, summary, config) -> None:
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise UserError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+
+
+def verify_reproduction(
+    folder: Path, out: Path | None = None, log: Callable[[str], None] | None = None, **options: Any
+) -> dict[str, Any]:
+    """``cptmarl verify`` of every run of a reproduction folder (``folder/runs/*``), with each
+    run's own settings; writes ``out`` (default ``folder/verify``): ``epsilon.csv`` (a ``run``
+    column first), ``report.md`` (one line per run and agent: the worst seed) and each run's own
+    folder under ``runs/``. Runs that cannot be verified (a sequential env kept without
+    checkpoints: ``learned`` needs the actors) are listed with the reason."""
+    folder = Path(folder)
+    log = log or (lambda _msg: None)
+    runs = sorted(p.parent for p in (folder / "runs").glob("*/config.yaml"))
+    if not runs:
+        raise UserError(f"{str(folder)!r} holds no runs/*/config.yaml: not a reproduction folder")
+    out = Path(out) if out is not None else folder / "verify"
+    rows: list[dict[str, Any]] = []
+    skipped: list[tuple[str, str]] = []
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    for run in runs:
+        try:
+            summary = verify_run(run, out=tmp / "runs" / run.name, log=log, **options)
+        except UserError as exc:
+            skipped.append((run.name, str(exc)))
+            log(f"verify: {run.name}: not verified ({exc})")
+            continue
+        rows.extend({"run": run.name, **r} for r in summary["rows"])
+    try:
+        atomic_write_csv(tmp / "epsilon.csv", ("run", *EPSILON_COLUMNS), rows)
+        from cptmarl.verify.report import write_reproduction_report
+
+        write_reproduction_report(tmp / "report.md", folder, rows, skipped)
+        old = out.parent / f".{out.name}.old-{os.getpid()}"
+        if out.exists():
+            os.replace(out, old)
+        os.replace(tmp, out)
+        shutil.rmtree(old, ignore_errors=True)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise UserError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+    return {"rows": rows, "skipped": skipped, "out": str(out)}
