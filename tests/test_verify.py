@@ -250,3 +250,34 @@ def test_learned_best_responses_face_the_run_and_warm_start_from_it(tiny_auction
     torch.testing.assert_close(br[2], run[0])
     torch.testing.assert_close(br[5], run[1])
     assert not torch.allclose(br[0], run[0])
+
+
+def test_committed_run_without_checkpoints_is_verified_from_its_bids(tiny_auction_run, tmp_path):
+    """A committed reproduction keeps config, agents.json and eval/ but no checkpoints: verify
+    reads the policy from eval/bids.csv, and gets the checkpoint's exact ε up to the linear
+    interpolation between integer values; a whole folder of such runs gives one table."""
+    import shutil
+
+    from cptmarl.training.evaluate import evaluate
+    from cptmarl.verify import verify_reproduction
+
+    evaluate(tiny_auction_run, episodes=2)
+    kept = tmp_path / "repro" / "runs" / "br"
+    kept.mkdir(parents=True)
+    for name in ("config.yaml", "agents.json", "metrics.csv"):
+        shutil.copy(tiny_auction_run / name, kept / name)
+    shutil.copytree(tiny_auction_run / "eval", kept / "eval")
+    from_ckpt = verify_run(tiny_auction_run, threads=1, method="exact", out=tmp_path / "a")
+    from_table = verify_run(kept, threads=1, method="exact", out=tmp_path / "b")
+    assert from_table["policy_source"].startswith("eval/bids.csv")
+    for a, b in zip(from_ckpt["rows"], from_table["rows"], strict=True):
+        assert b["epsilon_ce"] == pytest.approx(a["epsilon_ce"], abs=0.05)
+    with pytest.raises(UserError, match="keeps no checkpoints"):
+        verify_run(kept, threads=1, method="learned")
+    result = verify_reproduction(tmp_path / "repro", threads=1, method="exact", out=tmp_path / "r")
+    assert {r["run"] for r in result["rows"]} == {"br"} and not result["skipped"]
+    text = (tmp_path / "r" / "report.md").read_text()
+    assert "| br | bidder_0 | exact | 2 |" in text
+    assert (tmp_path / "r" / "runs" / "br" / "epsilon.csv").is_file()
+    with pytest.raises(UserError, match="not a reproduction folder"):
+        verify_reproduction(tmp_path / "a")
