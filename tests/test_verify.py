@@ -153,9 +153,12 @@ def test_verify_bad_input(tiny_auction_run, tmp_path):
     with pytest.raises(UserError, match="not a run directory"):
         verify_run(tmp_path)
     unfinished = tmp_path / "unfinished"
-    unfinished.mkdir()
+    (unfinished / "checkpoints").mkdir(parents=True)
     (unfinished / "config.yaml").write_text((tiny_auction_run / "config.yaml").read_text())
     with pytest.raises(UserError, match="is not finished"):
+        verify_run(unfinished)
+    (unfinished / "checkpoints").rmdir()
+    with pytest.raises(UserError, match="keeps no checkpoints"):
         verify_run(unfinished)
     with pytest.raises(UserError, match="--method exact: no closed form"):
         verify_run(

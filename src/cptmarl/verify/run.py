@@ -174,6 +174,11 @@ def verify_run(
     if not (run_dir / "config.yaml").is_file():
         raise UserError(f"{str(run_dir)!r} is not a run directory (no config.yaml)")
     kept = _kept_without_checkpoints(run_dir)
+    if kept is None and not (run_dir / "checkpoints").is_dir():
+        raise UserError(
+            f"run {str(run_dir)!r} keeps no checkpoints (and no policy table of a one-shot "
+            "env): nothing to verify; train it again"
+        )
     if kept is None and not (run_dir / "finished.json").is_file():
         raise UserError(
             f"run {str(run_dir)!r} is not finished (no finished.json); finish it with "
@@ -192,6 +197,7 @@ def verify_run(
     ):
         raise UserError(f"--threads must be an integer >= 1, got {threads!r}")
     if kept is not None:  # a committed run: its policy from its evaluation table
+        from cptmarl.training.config import load_config
         from cptmarl.training.runner import build
         from cptmarl.verify.tabulated import tabulated_joint_policy
 
@@ -200,7 +206,7 @@ def verify_run(
                 f"{str(run_dir)!r} keeps no checkpoints, only {kept}: the learned method "
                 "needs the actors; train the run again to use it"
             )
-        config = _kept_config(run_dir)
+        config = load_config(run_dir / "config.yaml")
         setup = build(config)
         env = setup.envs[0]
         joint = tabulated_joint_policy(
@@ -285,12 +291,6 @@ def _kept_without_checkpoints(run_dir: Path) -> str | None:
         return None
     env = load_config(run_dir / "config.yaml").env
     return TABLES[env] if has_policy_table(run_dir, env) else None
-
-
-def _kept_config(run_dir: Path) -> Any:
-    from cptmarl.training.config import load_config
-
-    return load_config(run_dir / "config.yaml")
 
 
 def _choose_agents(agents: Sequence[int] | None, risks: list[Any], names: list[str]) -> list[int]:
