@@ -174,19 +174,24 @@ def _filled_buffer(capacity: int, steps: int) -> ReplayBuffer:
     S, E, N, D, A = 2, 3, 2, 4, 1
     g = torch.Generator().manual_seed(1)
     buf = ReplayBuffer(S, capacity, N, D, A)
+    obs = torch.rand(S, E, N, D, generator=g)
     for t in range(steps):
         ids = torch.full((S, E), t // 2) * E + torch.arange(E)  # episodes of 2 steps
         ended = torch.full((S, E), t % 2 == 1)
+        successor = torch.rand(S, E, N, D, generator=g)
         buf.add(
-            torch.rand(S, E, N, D, generator=g),
+            obs,
             torch.rand(S, E, N, A, generator=g),
             torch.rand(S, E, N, generator=g),
-            torch.rand(S, E, N, D, generator=g),
+            successor,
             ended,
             ended,
             ids,
+            last=t == steps - 1,
         )
         buf.finish_episodes(ended, ids, torch.rand(S, E, N, generator=g))
+        # an ended copy resets: its next row starts from another observation
+        obs = torch.where(ended[..., None, None], torch.rand(S, E, N, D, generator=g), successor)
     return buf
 
 
@@ -202,8 +207,13 @@ def test_buffer_state_holds_filled_rows_only_and_restores_sampling_exactly(steps
     torch.save(state, tmp_path / "b.pt")
     restored = ReplayBuffer(2, 30, 2, 4, 1)
     restored.load_state_dict(torch.load(tmp_path / "b.pt", weights_only=True))
-    for name in (*ReplayBuffer._FIELDS, "episode_table"):
-        assert torch.equal(getattr(restored, name), getattr(buf, name)), name
+    for name in (*ReplayBuffer._FIELDS, "has_final"):  # filled rows (the rest is unread)
+        assert torch.equal(
+            getattr(restored, name)[:, : buf.size], getattr(buf, name)[:, : buf.size]
+        )
+    for name in ("episode_table", "final_obs"):  # slots used
+        used = state[name].shape[1]
+        assert torch.equal(getattr(restored, name)[:, :used], getattr(buf, name)[:, :used]), name
     assert (restored.pos, restored.size) == (buf.pos, buf.size)
     if buf.size:
         gens = [torch.Generator().manual_seed(s) for s in (5, 6)]
@@ -219,7 +229,7 @@ def test_sample_draws_each_seeds_rows_from_its_own_generator():
     for s, seed in enumerate((5, 6)):
         idx = torch.randint(buf.size, (9,), generator=torch.Generator().manual_seed(seed))
         assert torch.equal(batch.obs[s], buf.obs[s, idx])
-        assert torch.equal(batch.next_obs[s], buf.next_obs[s, idx])
+        assert torch.equal(batch.next_obs[s], buf.rows(s, idx).next_obs[0])
         assert torch.equal(batch.terminated[s], buf.terminated[s, idx])
         slots = buf.episode_id[s, idx] % buf.capacity
         assert torch.equal(batch.episode_return[s], buf.episode_table[s, slots])

@@ -490,9 +490,9 @@ def test_the_saved_policy_is_fitted_to_the_recorded_actions(tmp_path):
 
 
 def test_the_action_record_is_bounded(monkeypatch):
-    import cptmarl.training.runner as runner
+    import cptmarl.training.trainer as trainer_module
 
-    monkeypatch.setattr(runner, "RECORD_ROWS", 30)  # 3 averaged iterations: 10 rows each
+    monkeypatch.setattr(trainer_module, "RECORD_ROWS", 30)  # 3 averaged iterations: 10 rows each
     t = Trainer(tiny(iterations=6, average_actor_from=0.5, average_actor_of="actions"))
     for _ in range(6):
         t.run_iteration()

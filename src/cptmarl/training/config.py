@@ -25,6 +25,8 @@ DISTRIBUTIONS = ("quantile", "mixture")
 MIXTURE_LOSSES = ("crps", "unit_mass")
 AVERAGE_OF = ("weights", "actions")
 CPT_OUTCOMES = ("episode", "return_to_go")
+REPLAY_STORAGES = ("memory", "disk")
+REPLAY_OBS_DTYPES = ("float32", "float16")
 #: Keys a preset may carry that describe it rather than configure training.
 PRESET_META_KEYS = ("name", "description", "paper_ref", "provenance", "base", "experiment")
 
@@ -57,6 +59,12 @@ class TrainConfig:
     updates_per_iteration: int = 100
     batch_size: int = 128
     buffer_size: int = 200_000
+    #: where the replay rows live: "memory" (grown in chunks as rows are stored, up to
+    #: buffer_size) or "disk" (memory-mapped files under the run directory's replay/, CPU only)
+    replay_storage: str = "memory"
+    #: the replay's observations: "float32" (exact) or "float16" (half the memory; inexact:
+    #: rounded to 11 significant bits when stored)
+    replay_obs_dtype: str = "float32"
     lr_actor: float = 1.0e-4
     lr_critic: float = 1.0e-3
     gamma: float = 0.99
@@ -301,6 +309,15 @@ def validate(c: TrainConfig) -> None:
     _check(
         c.critic_input in CRITIC_INPUTS,
         f"critic_input must be one of {', '.join(CRITIC_INPUTS)}, got {c.critic_input!r}",
+    )
+    _check(
+        c.replay_storage in REPLAY_STORAGES,
+        f"replay_storage must be one of {', '.join(REPLAY_STORAGES)}, got {c.replay_storage!r}",
+    )
+    _check(
+        c.replay_obs_dtype in REPLAY_OBS_DTYPES,
+        f"replay_obs_dtype must be one of {', '.join(REPLAY_OBS_DTYPES)}, "
+        f"got {c.replay_obs_dtype!r}",
     )
     _check(
         c.buffer_size >= max(c.num_envs, c.batch_size),

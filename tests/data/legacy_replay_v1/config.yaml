@@ -1,0 +1,49 @@
+env: spread
+env_kwargs:
+  max_steps: 4
+variant: cpt
+agents: tk92
+visibility: all
+iterations: 4
+num_envs: 3
+steps_per_iteration: 6
+updates_per_iteration: 3
+batch_size: 8
+buffer_size: 30
+lr_actor: 0.0001
+lr_critic: 0.001
+gamma: 0.99
+tau: 0.01
+hidden:
+- 8
+actor_warmup: 0
+preact_limit: null
+average_actor_from: null
+average_actor_of: weights
+sigma_start: 0.9
+sigma_end: 0.1
+nu: 1.0
+min_terminal: 2
+exp_clip: 10.0
+grad_clip: null
+adaptive:
+  kappa: 0.001
+  rho: 0.001
+  freeze_iterations: 20
+  update_every: 10
+  lr: 1.0
+n_quantiles: 64
+huber_kappa: 1.0
+critic_input: own
+distribution: quantile
+n_atoms: 8
+mixture_loss: crps
+cpt_outcome: episode
+seeds:
+- 0
+- 1
+device: cpu
+threads: 1
+checkpoint_every: 2
+tensorboard: false
+compile: false
