@@ -278,6 +278,9 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         # the critics' quantile levels [M], built once, not in every update
         self._taus = quantile_levels(self.spec.n_quantiles, self.device)
 
+    def _sees_everyone(self) -> bool:
+        return self.spec.critic_input == "central"
+
     def _critic_shape(self) -> tuple[int, int]:
         spec = self.spec
         if spec.critic_input == "own":
@@ -318,6 +321,9 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         in which agent ``i``'s own slot is replaced by ``own[:, i]``).
         """
         S, N, B, _ = obs.shape
+        if self.layout is not None:
+            own_l = self._learners(own)  # [S, L, B, A]
+            return self.layout.values(critic, obs.transpose(1, 2), own_l, others.transpose(1, 2))
         if self.spec.critic_input == "own":
             inp = torch.cat([self._learners(obs), self._learners(own)], dim=-1)
             return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import torch
 
 from cptmarl.agents.adaptive import AdaptiveParams
+from cptmarl.agents.critic_layout import CriticLayout
 from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_state
 from cptmarl.agents.networks import StackedMLP, groupwise_clip_, polyak_update
 from cptmarl.agents.policy_average import ActionRecord, fit_action_average
@@ -69,6 +70,9 @@ class LearnerSpec:
     n_quantiles: int = 64
     huber_kappa: float = 1.0
     critic_input: str = "own"
+    #: "default" (the variant's critic, one per agent), "pooled", "shared" or "shared_pooled"
+    #: (see cptmarl.agents.critic_layout)
+    critic_layout: str = "default"
     #: how a distributional critic represents a return distribution: "quantile" (M equally
     #: likely atoms) or "mixture" (n_atoms atoms with learned locations and probabilities)
     distribution: str = "quantile"
@@ -117,6 +121,10 @@ class CPTMADDPG:
         """Input and output width of each critic: Q_i(x, a_1..a_N), one number."""
         return sum(self.spec.obs_dims) + sum(self.spec.action_dims), 1
 
+    def _sees_everyone(self) -> bool:
+        """Whether the variant's critic sees every agent (MADDPG's: always)."""
+        return True
+
     def _network_agents(self) -> list[int]:
         """Agents that own an actor and a critic. Here every agent: the update's formulas run
         over all ``N`` agents, and fixed agents' losses are masked out instead."""
@@ -154,15 +162,28 @@ class CPTMADDPG:
         learns[:, list(self.fixed)] = 0.0
         self.learns = learns if self.fixed else None
         critic_in, critic_out = self._critic_shape()
+        critic_groups = self.G
+        #: a scaling critic layout (None: the variant's own critics)
+        self.layout: CriticLayout | None = None
+        if spec.critic_layout != "default":
+            self.layout = CriticLayout(
+                spec.critic_layout,
+                owners,
+                spec.obs_dims,
+                spec.action_dims,
+                self._sees_everyone(),
+                self.device,
+            )
+            critic_in, critic_groups = self.layout.width, self.layout.groups(S)
         # Initialise per seed: the actors of all agents, then their critics, from that seed's
         # generator, so a seed's start does not depend on the seeds stacked beside it.
         self.actor = StackedMLP(self.G, self.D, spec.hidden, self.A, True, generators, device)
         self.critic = StackedMLP(
-            self.G, critic_in, spec.hidden, critic_out, False, generators, device
+            critic_groups, critic_in, spec.hidden, critic_out, False, generators, device
         )
         self.target_actor = StackedMLP(self.G, self.D, spec.hidden, self.A, True, None, device)
         self.target_critic = StackedMLP(
-            self.G, critic_in, spec.hidden, critic_out, False, None, device
+            critic_groups, critic_in, spec.hidden, critic_out, False, None, device
         )
         self.target_actor.load_state_dict(self.actor.state_dict())
         self.target_critic.load_state_dict(self.critic.state_dict())
@@ -274,6 +295,12 @@ class CPTMADDPG:
         not_done = (~batch.terminated).to(rewards.dtype).unsqueeze(1)
         if not self.spec.bootstrap:
             return rewards, not_done, torch.zeros_like(rewards)
+        if self.layout is not None:
+            a_next = self._policy(self.target_actor, batch.next_obs.transpose(1, 2))
+            q = self.layout.values(
+                self.target_critic, batch.next_obs, a_next, a_next.transpose(1, 2)
+            )
+            return rewards, not_done, q.squeeze(-1)
         a_next = self._policy(self.target_actor, batch.next_obs.transpose(1, 2)).transpose(1, 2)
         a_next = self._joint(a_next, self.act_index)
         x_next = self._joint(batch.next_obs, self.obs_index)
@@ -370,8 +397,14 @@ class CPTMADDPG:
                 target = rewards + spec.gamma * not_done * q_next
         a_joint = self._joint(batch.actions, self.act_index)
 
+        layout = self.layout
+        actions_own = batch.actions.transpose(1, 2)  # [S, N, B, A]
+
         def critic_objective(critic):
-            q = self._critic_values(critic, x, a_joint)
+            if layout is None:
+                q = self._critic_values(critic, x, a_joint)
+            else:
+                q = layout.values(critic, batch.obs, actions_own, batch.actions).squeeze(-1)
             loss = self._masked((q - target).pow(2).mean(-1))  # [S, N]
             return loss, loss
 
@@ -394,9 +427,13 @@ class CPTMADDPG:
         def actor_objective(actor):
             pre = actor.pre_activation(obs_g)
             mu = torch.tanh(pre).view(S, N, B, self.A).transpose(1, 2) * self.action_mask
-            mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
             # gradients are taken for the actor's weights only (see _step), not the critic's
-            q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
+            if layout is not None:  # own action mu_i, the others' from the batch
+                own = mu.transpose(1, 2)
+                q_pi = layout.values(self.critic, batch.obs, own, batch.actions).squeeze(-1)
+            else:
+                mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
+                q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
             loss = self._masked(-(scale * q_pi.mean(-1)) + self._saturation(pre))  # [S, N]
             return loss, loss
 

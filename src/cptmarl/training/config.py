@@ -21,6 +21,7 @@ from cptmarl.training import config_keys, yamlio
 ENVS = ("auction", "tag", "spread", "lottery", "casino")
 VARIANTS = ("maddpg", "cpt", "observability", "dynamic", "distributional")
 CRITIC_INPUTS = ("own", "central")
+CRITIC_LAYOUTS = ("default", "pooled", "shared", "shared_pooled")
 DISTRIBUTIONS = ("quantile", "mixture")
 MIXTURE_LOSSES = ("crps", "unit_mass")
 AVERAGE_OF = ("weights", "actions")
@@ -99,6 +100,11 @@ class TrainConfig:
     n_quantiles: int = 64
     huber_kappa: float = 1.0
     critic_input: str = "own"
+    #: how the critics scale with the agents: "default" (the variant's critic per agent: the
+    #: paper's, whose cost grows as N^3 where observations grow with N), "pooled" (own
+    #: observation and action plus the mean of the others'), "shared" (one network per seed
+    #: for all agents, with an agent id), "shared_pooled" (both); docs/learner.md
+    critic_layout: str = "default"
     #: "quantile": M = n_quantiles equally likely atoms, quantile-Huber loss (QR-DQN);
     #: "mixture": n_atoms atoms with learned locations and probabilities, CRPS loss.
     distribution: str = "quantile"
@@ -309,6 +315,10 @@ def validate(c: TrainConfig) -> None:
     _check(
         c.critic_input in CRITIC_INPUTS,
         f"critic_input must be one of {', '.join(CRITIC_INPUTS)}, got {c.critic_input!r}",
+    )
+    _check(
+        c.critic_layout in CRITIC_LAYOUTS,
+        f"critic_layout must be one of {', '.join(CRITIC_LAYOUTS)}, got {c.critic_layout!r}",
     )
     _check(
         c.replay_storage in REPLAY_STORAGES,

@@ -91,6 +91,7 @@ def build(config: TrainConfig) -> Setup:
         n_quantiles=config.n_quantiles,
         huber_kappa=config.huber_kappa,
         critic_input=config.critic_input,
+        critic_layout=config.critic_layout,
         distribution=config.distribution,
         n_atoms=config.n_atoms,
         mixture_loss=config.mixture_loss,
@@ -102,7 +103,10 @@ def build(config: TrainConfig) -> Setup:
     )
     init_gens = [generator(derive_seed(s, INIT), "cpu") for s in config.seeds]
     learner_cls = DistributionalCPTMADDPG if config.variant == "distributional" else CPTMADDPG
-    learner = learner_cls(spec, profiles, init_gens, device, fixed)
+    try:
+        learner = learner_cls(spec, profiles, init_gens, device, fixed)
+    except ValueError as exc:  # settings the env does not allow (critic_layout)
+        raise UserError(str(exc)) from None
     return Setup(config, device, seed_envs.envs, seed_envs, learner, names, risks)
 
 

@@ -1,9 +1,16 @@
-"""Write a trainer checkpoint with the layout-1 replay (obs and next_obs) of the base commit."""
+"""Write a trainer checkpoint with the layout-1 replay (obs and next_obs) of the base commit.
 
-import shutil, sys
+Run with that commit's code: ``git archive f24390f src | tar -x -C /tmp/old`` and
+``PYTHONPATH=/tmp/old/src python make_fixture.py /tmp/fx``; then at2/checkpoints/last.pt,
+at2/config.yaml and full/metrics.csv (as uninterrupted_metrics.csv) are the fixture.
+"""
+
+import shutil
+import sys
 from pathlib import Path
-from cptmarl.training.config import load_config
+
 from cptmarl.training import runner
+from cptmarl.training.config import load_config
 
 assert "next_obs" in runner.ReplayBuffer._FIELDS  # the old code
 out = Path(sys.argv[1])
