@@ -39,7 +39,7 @@ def timed_iterations(config, iterations: int) -> tuple[float, float, float]:
     updates, walls, rollouts = [], [], []
     for it in range(iterations):
         row = trainer.run_iteration()[0]
-        if it == 0:
+        if it == 0 or not row["updates_per_s"]:  # the first update's costs; a short buffer
             continue
         update_s = config.updates_per_iteration / row["updates_per_s"]
         updates.append(update_s)
@@ -63,7 +63,7 @@ def bidders(args) -> None:
                 agents=[{**tk92, "weighting": "tk"}] * (n // 2) + ["neutral"] * (n - n // 2),
                 iterations=args.iterations,
                 num_envs=10,
-                steps_per_iteration=10,
+                steps_per_iteration=30,
                 updates_per_iteration=args.updates,
                 batch_size=256,
                 buffer_size=10_000,

@@ -10,12 +10,14 @@ target networks. A CPT agent's actor maximises the CPT value of the ``M`` equall
 ``w(k/M) - w((k-1)/M)`` applied to the quantile levels; a neutral agent maximises their mean.
 
 With ``distribution="mixture"`` the critic instead predicts ``K`` atoms with learned locations
-and probabilities, trained on the CRPS (:func:`mixture_crps`; optionally with unit-mass steps,
-:func:`mixture_unit_mass_surrogate`), and the actor ascends the exact CPT value of those
-weighted atoms (:func:`mixture_value`). Why both: a quantile atom is a step function of the
-action when the return has point masses whose probabilities move with it (a bid's win
-probability), and its atom next to a jump of the CDF gets almost no signal; a mixture moves a
-probability smoothly instead (docs/learner.md has the measurements).
+and probabilities, trained on the CRPS
+([`mixture_crps`][cptmarl.agents.distributional.mixture_crps]; optionally with unit-mass steps,
+[`mixture_unit_mass_surrogate`][cptmarl.agents.distributional.mixture_unit_mass_surrogate]), and the
+actor ascends the exact CPT value of those weighted atoms
+([`mixture_value`][cptmarl.agents.distributional.mixture_value]). Why both: a quantile atom is a
+step function of the action when the return has point masses whose probabilities move with it (a
+bid's win probability), and its atom next to a jump of the CDF gets almost no signal; a mixture
+moves a probability smoothly instead (docs/learner.md has the measurements).
 
 What the critic sees decides which risk is left for CPT to weigh. ``critic_input="own"`` (the
 default) conditions on the agent's own observation and action, so the randomness of the others'
@@ -71,7 +73,7 @@ def quantile_huber_loss(
     grad_k`` (autograd would add a backward pass as long as the forward). Sums are taken in
     float64 so that differences of prefix sums keep float32 accuracy. Compiled updates
     (``torch.compiler.is_compiling()``) use the ``O(M M')`` form instead, which inductor fuses
-    (:func:`_pairwise_quantile_huber`); both agree to float rounding.
+    (``_pairwise_quantile_huber``); both agree to float rounding.
     """
     kappa = float(kappa)
     if torch.compiler.is_compiling():
@@ -114,8 +116,9 @@ def quantile_huber_loss(
 def _pairwise_quantile_huber(
     pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float
 ) -> torch.Tensor:
-    """:func:`quantile_huber_loss` over all ``M x M'`` pairs, for compiled updates, where the
-    sort-based form calls torch's slow CPU sort and ``searchsorted``.
+    """[`quantile_huber_loss`][cptmarl.agents.distributional.quantile_huber_loss] over all ``M x
+    M'`` pairs, for compiled updates, where the sort-based form calls torch's slow CPU sort and
+    ``searchsorted``.
 
     The loss and its gradient ``-mean_j w_kj clamp(u_kj, -kappa, kappa) / kappa`` are two
     reductions of the same pairs, which inductor computes in one loop; returned as
@@ -177,7 +180,8 @@ def mixture_unit_mass_surrogate(
     locs: torch.Tensor, logits: torch.Tensor, target_locs: torch.Tensor, target_probs: torch.Tensor
 ) -> torch.Tensor:
     """The ``unit_mass`` training rule of a mixture critic: ``[...]``, a surrogate whose
-    gradient (not its value: log :func:`mixture_crps`) is the step.
+    gradient (not its value: log [`mixture_crps`][cptmarl.agents.distributional.mixture_crps]) is
+    the step.
 
     Why: the CRPS gradient in atom ``k``'s location carries a factor ``p_k`` and the softmax
     adds another to its logit, so an atom whose probability falls near 0 early stops moving and
@@ -227,8 +231,9 @@ def mixture_value(
     gain: torch.Tensor | None = None,
     discount: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Like :func:`atoms_value` for atoms ``[S, N, B, K]`` with probabilities ``[S, N, B, K]``:
-    the exact CPT value of the discrete distribution for CPT agents, its mean for the others."""
+    """Like [`atoms_value`][cptmarl.agents.distributional.atoms_value] for atoms ``[S, N, B, K]``
+    with probabilities ``[S, N, B, K]``: the exact CPT value of the discrete distribution for CPT
+    agents, its mean for the others."""
     outcome = episode_outcome(locs, gain, discount).permute(2, 0, 1, 3)
     cpt = cpt_value_batched(outcome, probs.permute(2, 0, 1, 3), params).permute(1, 2, 0)
     return torch.where(is_cpt.unsqueeze(-1), cpt, (probs * locs).sum(-1))
@@ -248,8 +253,9 @@ def atoms_value(
         params: stacked CPT parameters with tensor fields ``[S, N, 1]``.
         is_cpt: ``[S, N]`` bool; CPT agents get the CPT value, the others the mean.
         gain, discount: ``[S, N, B]`` each, or None: CPT agents then value the episode's
-            outcome ``gain + discount * atoms`` (:func:`episode_outcome`). The others keep the
-            mean of the return to go: it ranks actions as the outcome's mean does.
+            outcome ``gain + discount * atoms``
+            ([`episode_outcome`][cptmarl.agents.distributional.episode_outcome]). The others keep
+            the mean of the return to go: it ranks actions as the outcome's mean does.
 
     Returns: ``[S, N, B]``.
     """
@@ -260,8 +266,9 @@ def atoms_value(
 
 
 class DistributionalCPTMADDPG(CPTMADDPG):
-    """The ``distributional`` variant; same interface as :class:`CPTMADDPG` (``act``,
-    ``update``, ``state_dict``), with quantile critics of ``spec.n_quantiles`` atoms.
+    """The ``distributional`` variant; same interface as
+    [`CPTMADDPG`][cptmarl.agents.maddpg.CPTMADDPG] (``act``, ``update``, ``state_dict``), with
+    quantile critics of ``spec.n_quantiles`` atoms.
 
     Only learning agents own networks (``L`` of the ``N`` agents): a fixed-policy agent's
     action comes from its rule, and no critic here needs another agent's critic, so stacking
@@ -339,7 +346,8 @@ class DistributionalCPTMADDPG(CPTMADDPG):
     def _update(self, batch: Batch, train_actor: bool, adam: dict | None) -> dict:
         """One critic step (quantile-Huber, CRPS or unit-mass), one actor step (unless
         ``train_actor`` is False) and a Polyak update for every network (see
-        :meth:`CPTMADDPG.update`, eager or compiled, and :meth:`CPTMADDPG._step`).
+        [`CPTMADDPG.update`][cptmarl.agents.maddpg.CPTMADDPG.update], eager or compiled, and
+        ``CPTMADDPG._step``).
 
         Returns device tensors: ``critic_loss``, ``actor_loss`` (minus the CPT value or mean of
         the predicted distribution at the actor's action), ``phi`` (the same CPT value, for

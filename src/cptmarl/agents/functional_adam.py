@@ -32,7 +32,7 @@ def init_adam_state(opt: torch.optim.Adam) -> None:
 
 def adam_state(opt: torch.optim.Adam) -> tuple[list[torch.Tensor], ...]:
     """``(params, exp_avgs, exp_avg_sqs, steps)`` of a one-group ``Adam`` (after
-    :func:`init_adam_state`), in parameter order."""
+    [`init_adam_state`][cptmarl.agents.functional_adam.init_adam_state]), in parameter order."""
     (group,) = opt.param_groups
     params = list(group["params"])
     state = [opt.state[p] for p in params]

@@ -16,7 +16,7 @@ concatenation of the agents' true observations and actions.
 Fixed-policy agents (``fixed``: agent index -> policy) act by their rule in rollouts and in the
 critics' next-action targets; their networks exist (stacking needs them) but their losses are
 masked out, so they never change. The fifth variant, ``distributional``, lives in
-:mod:`cptmarl.agents.distributional`.
+[`cptmarl.agents.distributional`][cptmarl.agents.distributional].
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ class CPTMADDPG:
 
     Args:
         spec: sizes and hyperparameters.
-        profiles: stacked risk profiles (see :mod:`cptmarl.agents.risk`).
+        profiles: stacked risk profiles (see [`cptmarl.agents.risk`][cptmarl.agents.risk]).
         generators: one CPU generator per seed for weight initialisation.
         fixed: agent index -> fixed policy, for agents that follow a rule and never learn.
     """
@@ -379,8 +379,8 @@ class CPTMADDPG:
             return self._update(batch, train_actor, adam)
 
     def _update(self, batch: Batch, train_actor: bool, adam: dict | None) -> dict:
-        """:meth:`update`'s steps; ``adam``: the optimisers' state tensors for the functional
-        path (see :meth:`_step`), None for the eager one."""
+        """[`update`][cptmarl.agents.maddpg.CPTMADDPG.update]'s steps; ``adam``: the optimisers'
+        state tensors for the functional path (see ``_step``), None for the eager one."""
         spec, S, N, G = self.spec, self.S, self.N, self.G
         B = batch.obs.shape[1]
         obs_g = batch.obs.transpose(1, 2).reshape(G, B, self.D)
@@ -456,9 +456,11 @@ class CPTMADDPG:
         callers detach it).
 
         Eager (``adam`` None): autograd for ``net``'s weights alone, then ``opt.step()``.
-        Functional (``adam[name]``: the state tensors of ``opt``, :func:`adam_state`):
-        ``torch.func`` gradients with respect to detached copies of the weights, then
-        :func:`adam_step_` in place, so that ``torch.compile`` sees one graph.
+        Functional (``adam[name]``: the state tensors of ``opt``,
+        [`adam_state`][cptmarl.agents.functional_adam.adam_state]): ``torch.func`` gradients with
+        respect to detached copies of the weights, then
+        [`adam_step_`][cptmarl.agents.functional_adam.adam_step_] in place, so that
+        ``torch.compile`` sees one graph.
         """
         if not step:
             with torch.no_grad():

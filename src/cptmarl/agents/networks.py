@@ -1,9 +1,9 @@
 """Stacked MLPs: G independent networks (agents x seeds) evaluated as one batched matmul.
 
-A :class:`StackedMLP` holds, per layer, weights ``[G, in, out]`` and biases ``[G, 1, out]``;
-``forward(x)`` takes ``[G, B, in]`` and returns ``[G, B, out]``. Group ``g`` never sees another
-group's weights or inputs, so stacking is only a speed device: each group trains exactly as a
-separate network would (Adam is elementwise, and losses are summed over groups).
+A [`StackedMLP`][cptmarl.agents.networks.StackedMLP] holds, per layer, weights ``[G, in, out]`` and
+biases ``[G, 1, out]``; ``forward(x)`` takes ``[G, B, in]`` and returns ``[G, B, out]``. Group ``g``
+never sees another group's weights or inputs, so stacking is only a speed device: each group trains
+exactly as a separate network would (Adam is elementwise, and losses are summed over groups).
 """
 
 from __future__ import annotations
@@ -73,7 +73,9 @@ class StackedMLP(nn.Module):
         return stacked_mlp(self.weights, self.biases, x)
 
     def tensors(self) -> list[torch.Tensor]:
-        """The parameters in the order :meth:`with_tensors` takes them (weights, then biases)."""
+        """The parameters in the order
+        [`with_tensors`][cptmarl.agents.networks.StackedMLP.with_tensors] takes them (weights, then
+        biases)."""
         return [*self.weights, *self.biases]
 
     def with_tensors(self, tensors: Sequence[torch.Tensor]) -> MLPTensors:
@@ -98,7 +100,8 @@ def stacked_mlp(
 
 @dataclass(frozen=True)
 class MLPTensors:
-    """A :class:`StackedMLP` evaluated on given tensors; same call interface."""
+    """A [`StackedMLP`][cptmarl.agents.networks.StackedMLP] evaluated on given tensors; same call
+    interface."""
 
     weights: tuple[torch.Tensor, ...]
     biases: tuple[torch.Tensor, ...]

@@ -9,8 +9,9 @@ regress a network on the whole record. This is how NFSP (Heinrich and Silver, 20
 average-policy network. The mean squared error is minimised by the mean of the recorded actions
 at each observation, i.e. by the action average.
 
-Pure pieces: :class:`ActionRecord` holds the record, :func:`fit_action_average` fits a network
-to it. Both are deterministic (a fixed generator), so a resumed run fits the same network.
+Pure pieces: [`ActionRecord`][cptmarl.agents.policy_average.ActionRecord] holds the record,
+[`fit_action_average`][cptmarl.agents.policy_average.fit_action_average] fits a network to it. Both
+are deterministic (a fixed generator), so a resumed run fits the same network.
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ import torch
 
 from cptmarl.agents.networks import StackedMLP
 
-#: Regression settings of :func:`fit_action_average`. On the self-play presets the fitted bid
-#: functions lie 0.08-0.32% of v_max from the record's mean per 1-unit value bin, about the
-#: bins' own noise; 1000 steps gave 0.11-0.16% at 256 x 256 (docs/learner.md).
+#: Regression settings of [`fit_action_average`][cptmarl.agents.policy_average.fit_action_average].
+#: On the self-play presets the fitted bid functions lie 0.08-0.32% of v_max from the record's mean
+#: per 1-unit value bin, about the bins' own noise; 1000 steps gave 0.11-0.16% at 256 x 256
+#: (docs/learner.md).
 FIT_STEPS = 200
 FIT_BATCH = 512
 FIT_LR = 1e-3
@@ -31,7 +33,8 @@ FIT_LR = 1e-3
 
 class ActionRecord:
     """Observations ``[G, B, D]`` and the noise-free actions ``[G, B, A]`` the actors took on
-    them, one block per averaged iteration (``G`` actor groups, as in :class:`StackedMLP`)."""
+    them, one block per averaged iteration (``G`` actor groups, as in
+    [`StackedMLP`][cptmarl.agents.networks.StackedMLP])."""
 
     def __init__(self) -> None:
         self.obs: list[torch.Tensor] = []

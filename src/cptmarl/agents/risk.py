@@ -1,7 +1,7 @@
 """The CPT pieces of CPT-MADDPG as pure functions of explicit tensors (no networks, no env).
 
 Shapes: ``S`` stacked seeds, ``N`` agents, ``B`` batch rows. Per-agent CPT parameters are
-stacked tensors ``[S, N, 1]`` inside one :class:`~cptmarl.cpt.CPTParams`, so they broadcast
+stacked tensors ``[S, N, 1]`` inside one [`CPTParams`][cptmarl.cpt.CPTParams], so they broadcast
 against per-agent rows ``[S, N, B]``. Risk-neutral agents carry identity parameters
 (alpha = beta = lam = 1, identity-like weights) *and* are masked out where the paper's formulas
 would still change them (Phi), so that a neutral agent is exactly a MADDPG agent.

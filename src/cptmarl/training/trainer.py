@@ -46,7 +46,9 @@ class Rollout:
 
 
 class Trainer:
-    """Holds a run's mutable state; :meth:`run_iteration` advances it by one iteration."""
+    """Holds a run's mutable state;
+    [`run_iteration`][cptmarl.training.trainer.Trainer.run_iteration] advances it by one
+    iteration."""
 
     def __init__(self, config: TrainConfig, run_dir: Path | None = None) -> None:
         """``run_dir``: where ``replay_storage: disk`` keeps its files (None: a temporary
