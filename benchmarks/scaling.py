@@ -141,6 +141,7 @@ def layouts(args) -> None:
                     iterations=1,
                     num_envs=10,
                     steps_per_iteration=100,
+                    updates_per_iteration=1,
                     batch_size=128,
                     buffer_size=10_000,
                     critic_layout=layout,

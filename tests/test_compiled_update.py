@@ -52,6 +52,30 @@ CASES = {
 }
 
 
+#: the scaling critic layouts (slow: two more compiles)
+LAYOUT_CASES = {
+    # Spread, observability targets, one shared critic on pooled inputs, mixed profiles
+    "shared_pooled": dict(
+        env="spread",
+        env_kwargs={"max_steps": 8},
+        variant="observability",
+        agents=["tk92", "neutral", "tk92"],
+        critic_layout="shared_pooled",
+        steps_per_iteration=8,
+    ),
+    # Spread, distributional mixture critics on pooled inputs
+    "pooled": dict(
+        env="spread",
+        env_kwargs={"max_steps": 8},
+        variant="distributional",
+        distribution="mixture",
+        agents="tk92",
+        critic_layout="pooled",
+        steps_per_iteration=8,
+    ),
+}
+
+
 def config(case: str, **kw):
     base = dict(
         iterations=3,
@@ -62,7 +86,7 @@ def config(case: str, **kw):
         hidden=[16, 16],
         seeds=[0, 1],
     )
-    return load_config({**base, **CASES[case], **kw})
+    return load_config({**base, **{**CASES, **LAYOUT_CASES}[case], **kw})
 
 
 #: inductor compiles C++ on the CPU; without a compiler `compile: true` stops with a one-line
@@ -73,6 +97,13 @@ HAS_CXX = any(shutil.which(c) for c in (os.environ.get("CXX", "g++"), "g++", "c+
 @pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler on the CPU")
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_compiled_update_agrees_with_eager(case):
+    _compare_compiled_with_eager(case, "cpu")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not HAS_CXX, reason="torch.compile needs a C++ compiler on the CPU")
+@pytest.mark.parametrize("case", sorted(LAYOUT_CASES))
+def test_compiled_update_agrees_with_eager_in_the_scaling_critic_layouts(case):
     _compare_compiled_with_eager(case, "cpu")
 
 
