@@ -38,9 +38,21 @@ ROOT = Path(__file__).resolve().parent
 
 
 def old_buffer_state(buf) -> dict:
-    """The 0.1 layout: slices of the full ring (torch.save writes their whole storage)."""
-    state = {name: getattr(buf, name)[:, : buf.size].cpu() for name in buf._FIELDS}
-    state.update(episode_table=buf.episode_table.cpu(), pos=buf.pos, size=buf.size)
+    """The 0.1 layout: slices of the full ring (torch.save writes their whole storage), ``obs``
+    and ``next_obs`` of every row, and the whole episode table: a ring allocated at capacity."""
+    full = {
+        name: torch.zeros(
+            buf.S, buf.capacity, *getattr(buf, name).shape[2:], dtype=getattr(buf, name).dtype
+        )
+        for name in (*buf._FIELDS, "episode_table")
+    }
+    state = {name: t[:, : buf.size] for name, t in full.items() if name != "episode_table"}
+    state.update(
+        next_obs=full["obs"][:, : buf.size],
+        episode_table=full["episode_table"],
+        pos=buf.pos,
+        size=buf.size,
+    )
     return state
 
 
@@ -48,17 +60,19 @@ def fill(trainer: Trainer, iterations_done: int) -> None:
     """Put the buffer in the state it has after ``iterations_done`` iterations (random rows)."""
     c, buf = trainer.config, trainer.buffer
     rows = iterations_done * c.num_envs * c.steps_per_iteration
-    buf.size = min(rows, buf.capacity)
-    buf.pos = rows % buf.capacity
-    g = torch.Generator().manual_seed(0)
-    n = buf.size
-    for name in ("obs", "next_obs", "actions", "rewards"):
-        t = getattr(buf, name)
-        t[:, :n] = torch.rand(t[:, :n].shape, generator=g)
+    n = min(rows, buf.capacity)
     max_steps = trainer.setup.envs[0].max_steps
     row = torch.arange(rows - n, rows)  # global row numbers; E copies write E rows per step
-    buf.episode_id[:, :n] = row // (c.num_envs * max_steps) * c.num_envs + row % c.num_envs
+    ids = row // (c.num_envs * max_steps) * c.num_envs + row % c.num_envs
+    buf._reserve(n, int(ids.max()) + 1 if n else 0)  # as the rows' adds would have grown it
+    buf.size, buf.pos = n, rows % buf.capacity
+    g = torch.Generator().manual_seed(0)
+    for name in ("obs", "actions", "rewards"):
+        t = getattr(buf, name)
+        t[:, :n] = torch.rand(t[:, :n].shape, generator=g)
+    buf.episode_id[:, :n] = ids
     buf.episode_end[:, :n] = True
+    buf.has_final[:, :n] = buf.store_next_obs
 
 
 def measure(name: str, source: str, seeds: list[int], iters_timed: int) -> dict:
