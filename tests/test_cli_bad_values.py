@@ -92,7 +92,11 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
         "iterations.x=1",
         "seeds=[a]",
         "tensorboard=yes",
-        "buffer_size=1e15",
+        # (buffer_size=1e15 is a cap now, allocated as rows are stored: a 1-iteration run fits;
+        # tests/test_replay.py has the runs that cannot fit even so)
+        "replay_storage=ssd",
+        "replay_obs_dtype=int8",
+        "critic_layout=attention",
         "env_kwargs={nope: 1}",
         "hidden=[0]",
     ],
