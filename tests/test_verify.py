@@ -236,7 +236,7 @@ def test_learned_best_responses_face_the_run_and_warm_start_from_it(tiny_auction
     each run seed starts from that seed's actor (same bids), the fresh ones do not."""
     from cptmarl.training.evaluate import load_trained
     from cptmarl.training.io import latest_policy, load_checkpoint
-    from cptmarl.training.runner import Trainer
+    from cptmarl.training.trainer import Trainer
     from cptmarl.verify.learned import _warm_start, best_response_config
 
     config, setup, _ = load_trained(tiny_auction_run)

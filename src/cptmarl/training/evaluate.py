@@ -19,7 +19,7 @@ MAX_EPISODES = 1_000_000
 
 
 def load_trained(run_dir: Path) -> tuple[Any, Any, dict[str, Any]]:
-    """A run's config, a freshly built [`Setup`][cptmarl.training.runner.Setup] whose learner
+    """A run's config, a freshly built [`Setup`][cptmarl.training.setup.Setup] whose learner
     holds the run's latest policy, and that policy checkpoint; one-line errors for a directory
     that is not a run, has no policy, or whose policy does not fit its config."""
     run_dir = Path(run_dir)

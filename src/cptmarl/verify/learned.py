@@ -102,7 +102,7 @@ def _agent_names(config: Any) -> list[str]:
 
 def _warm_start(learner: Any, run_policy: dict[str, Any], agent: int, positions, faces, run_seeds):
     """Copy agent ``agent``'s actor of each run seed into the warm-started stacked seeds."""
-    from cptmarl.training.runner import network_agents
+    from cptmarl.training.trainer import network_agents
 
     names = list(run_policy["agent_names"])
     run_owners = [names.index(n) for n in run_policy["network_agents"]]
@@ -154,7 +154,7 @@ def learned_epsilon(
     from cptmarl.errors import UserError
     from cptmarl.training.evaluate import load_trained
     from cptmarl.training.io import latest_policy, load_checkpoint
-    from cptmarl.training.runner import Trainer
+    from cptmarl.training.trainer import Trainer
     from cptmarl.training.seed_envs import SeedEnvs
 
     if isinstance(fresh, bool) or not isinstance(fresh, int) or fresh < 1:

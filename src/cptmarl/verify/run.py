@@ -198,7 +198,7 @@ def verify_run(
         raise UserError(f"--threads must be an integer >= 1, got {threads!r}")
     if kept is not None:  # a committed run: its policy from its evaluation table
         from cptmarl.training.config import load_config
-        from cptmarl.training.runner import build
+        from cptmarl.training.setup import build
         from cptmarl.verify.tabulated import tabulated_joint_policy
 
         if method == "learned":
