@@ -186,6 +186,12 @@ def build_profiles(
     def field(name: str, neutral: float):
         return column(lambda r: getattr(r.params, name) if r.params is not None else neutral)
 
+    # llo/prelec2 also stack their elevations (1.0 with curvature 1.0 is the identity)
+    elevations = (
+        {name: field(name, 1.0) for name in ("elevation_gain", "elevation_loss")}
+        if weighting in ("llo", "prelec2")
+        else {}
+    )
     params = CPTParams(
         alpha=field("alpha", 1.0),
         beta=field("beta", 1.0),
@@ -196,6 +202,7 @@ def build_profiles(
         ref=field("ref", 0.0) if any(r.params and float(r.params.ref) for r in risks) else 0.0,
         weighting=weighting,
         **pwl,
+        **elevations,
     )
     is_cpt = torch.tensor([r.is_cpt for r in risks], device=device).expand(n_seeds, -1)
     vis = visibility.to(device=device, dtype=torch.float32).clone()

@@ -5,7 +5,8 @@ Public API:
 - :class:`CPTParams`, :data:`PRESETS`, :func:`get_preset`, :func:`stack_params`
 - :func:`utility`, :func:`inverse_utility`
 - :func:`weight_gain`, :func:`weight_loss` (and the families :func:`tk_weight`,
-  :func:`prelec_weight`, :func:`pwl_weight`)
+  :func:`prelec_weight`, :func:`pwl_weight`, and the two-parameter :func:`llo_weight`,
+  :func:`prelec2_weight`)
 - :func:`cpt_value`, :func:`decision_weights`, :func:`certainty_equivalent` (exact, float64),
   :func:`cpt_value_batched` (exact, many lotteries at once)
 - :func:`cpt_estimate`, :func:`cpt_estimate_parts` (batch estimator from samples)
@@ -26,6 +27,7 @@ from cptmarl.cpt.params import (
     NUMERIC_FIELDS,
     PRESETS,
     TK_MIN_GAMMA,
+    TWO_PARAMETER,
     WEIGHTINGS,
     CPTParams,
     get_preset,
@@ -34,6 +36,8 @@ from cptmarl.cpt.params import (
 from cptmarl.cpt.utility import UTILITY_EPS, inverse_utility, utility
 from cptmarl.cpt.weighting import (
     identity_weight,
+    llo_weight,
+    prelec2_weight,
     prelec_weight,
     pwl_weight,
     tk_weight,
@@ -45,6 +49,7 @@ __all__ = [
     "NUMERIC_FIELDS",
     "PRESETS",
     "TK_MIN_GAMMA",
+    "TWO_PARAMETER",
     "UTILITY_EPS",
     "WEIGHTINGS",
     "CPTEstimate",
@@ -60,6 +65,8 @@ __all__ = [
     "get_preset",
     "identity_weight",
     "inverse_utility",
+    "llo_weight",
+    "prelec2_weight",
     "prelec_weight",
     "pwl_weight",
     "stack_params",

@@ -28,7 +28,15 @@ import torch
 from cptmarl.cpt.params import NUMERIC_FIELDS, CPTParams
 from cptmarl.cpt.sorting import sort_last
 from cptmarl.cpt.utility import UTILITY_EPS, has_ref, utility
-from cptmarl.cpt.weighting import _logs, prelec_from_log, tk_from_logs, weight_gain, weight_loss
+from cptmarl.cpt.weighting import (
+    _logs,
+    llo_from_logs,
+    prelec2_from_log,
+    prelec_from_log,
+    tk_from_logs,
+    weight_gain,
+    weight_loss,
+)
 from cptmarl.errors import UserError
 
 _FIELDS = NUMERIC_FIELDS
@@ -124,14 +132,20 @@ def _grid_weights(
     j = torch.arange(B + 1, dtype=dtype, device=device)
     r = j / n  # r[i] = i/n, r[i-1] = (i-1)/n;  1 - r[i-1] = (n+1-i)/n, 1 - r[i] = (n-i)/n
     kind = params.weighting
-    if kind in ("tk", "prelec"):
+    if kind in ("tk", "prelec", "llo", "prelec2"):
         lr, l1r = _logs(r)
         if kind == "tk":
             wq = tk_from_logs(l1r, lr, params.gamma)
             wr = tk_from_logs(lr, l1r, params.delta)
-        else:
+        elif kind == "prelec":
             wq = prelec_from_log(l1r, params.gamma)
             wr = prelec_from_log(lr, params.delta)
+        elif kind == "llo":
+            wq = llo_from_logs(l1r, lr, params.gamma, params.elevation_gain)
+            wr = llo_from_logs(lr, l1r, params.delta, params.elevation_loss)
+        else:
+            wq = prelec2_from_log(l1r, params.gamma, params.elevation_gain)
+            wr = prelec2_from_log(lr, params.delta, params.elevation_loss)
         inside = (r > 0) & (r < 1)
         wq = torch.where(inside, wq, (r <= 0).to(wq.dtype))
         wr = torch.where(inside, wr, (r >= 1).to(wr.dtype))
@@ -148,7 +162,8 @@ def _cached_grid_weights(
     parameters are floats (the third item is ``None`` when ``lam`` is a tensor)."""
     lam = params.lam
     lam_key = None if isinstance(lam, torch.Tensor) else lam
-    if isinstance(params.gamma, torch.Tensor) or isinstance(params.delta, torch.Tensor):
+    shape_fields = ("gamma", "delta", "elevation_gain", "elevation_loss")
+    if any(isinstance(getattr(params, name), torch.Tensor) for name in shape_fields):
         wg, wl = _grid_weights(B, B, params, dtype, device)
         return wg, wl, None if lam_key is None else wl * lam_key
     key = (
@@ -158,6 +173,8 @@ def _cached_grid_weights(
         params.weighting,
         params.gamma,
         params.delta,
+        params.elevation_gain,
+        params.elevation_loss,
         params.pwl_gain,
         params.pwl_loss,
         lam_key,

@@ -1,15 +1,24 @@
 """CPT parameters: the utility's curvature and loss aversion, and the probability weighting.
 
-A :class:`CPTParams` holds ``alpha`` (curvature of gains), ``beta`` (curvature of losses),
-``lam`` (loss aversion), ``gamma`` and ``delta`` (the weighting parameters of gains and of
-losses), ``ref`` (the reference point: an outcome ``x`` is a gain when ``x >= ref`` and is valued
-``u(x - ref)``; default 0) and ``weighting``, the family of the probability weighting function:
+A [`CPTParams`][cptmarl.cpt.params.CPTParams] holds ``alpha`` (curvature of gains), ``beta``
+(curvature of losses), ``lam`` (loss aversion), ``gamma`` and ``delta`` (the weighting
+parameters of gains and of losses), ``ref`` (the reference point: an outcome ``x`` is a gain
+when ``x >= ref`` and is valued ``u(x - ref)``; default 0) and ``weighting``, the family of the
+probability weighting function:
 
 ``"tk"``
     Tversky–Kahneman (1992): ``w(p) = p^g / (p^g + (1-p)^g)^(1/g)``; ``g = gamma`` for gains,
     ``g = delta`` for losses. Monotone only for ``g >= 0.2792`` (smaller values are rejected).
 ``"prelec"``
     Prelec (1998), one parameter: ``w(p) = exp(-(-ln p)^a)``; ``a = gamma`` / ``a = delta``.
+``"llo"``
+    Goldstein–Einhorn (1987), linear in log odds, two parameters per domain:
+    ``w(p) = e p^g / (e p^g + (1-p)^g)``; curvature ``g = gamma`` (gains) / ``delta``
+    (losses), elevation ``e = elevation_gain`` / ``elevation_loss`` (Bruhin et al.'s
+    ``gamma+, delta+`` / ``gamma-, delta-``). Monotone for every ``g, e > 0``.
+``"prelec2"``
+    Prelec (1998), two parameters per domain: ``w(p) = exp(-e (-ln p)^g)``; curvature
+    ``g = gamma`` / ``delta``, elevation ``e = elevation_gain`` / ``elevation_loss``.
 ``"identity"``
     ``w(p) = p`` (``gamma`` and ``delta`` are ignored).
 ``"pwl"``
@@ -18,13 +27,16 @@ losses), ``ref`` (the reference point: an outcome ``x`` is a gain when ``x >= re
     ``w(p) = s_k * p + i_k`` on ``[bp(k-1), bp(k))`` with ``bp0 = 0`` and ``bpn = 1`` (a point
     exactly on a breakpoint belongs to the segment on its right). ``gamma``/``delta`` ignored.
 
-The numeric fields (``alpha, beta, lam, gamma, delta, ref``) may each be a Python float or a
-torch tensor. Tensor fields let the learner make parameters learnable and stack one parameter
-set per agent/seed: a field of shape ``[G, 1]`` broadcasts against samples of shape ``[G, B]`` (see
-:func:`stack_params` and :func:`cptmarl.cpt.cpt_estimate`). Validation runs at construction
-(for tensors it costs one device sync per field); pass ``validate=False`` to skip it when
-the values are valid by construction (e.g. reparameterised learnable tensors in a hot loop).
-"""
+The elevations ``elevation_gain`` and ``elevation_loss`` (default 1) apply to ``"llo"`` and
+``"prelec2"`` only; any other family rejects a value other than 1.
+
+The numeric fields (``alpha, beta, lam, gamma, delta, ref, elevation_gain, elevation_loss``)
+may each be a Python float or a torch tensor. Tensor fields let the learner make parameters
+learnable and stack one parameter set per agent/seed: a field of shape ``[G, 1]`` broadcasts
+against samples of shape ``[G, B]`` (see [`stack_params`][cptmarl.cpt.params.stack_params] and
+[`cpt_estimate`][cptmarl.cpt.cpt_estimate]). Validation runs at construction (for tensors it
+costs one device sync per field); pass ``validate=False`` to skip it when the values are valid
+by construction (e.g. reparameterised learnable tensors in a hot loop)."""
 
 from __future__ import annotations
 
@@ -42,7 +54,10 @@ from cptmarl.errors import UserError
 TK_MIN_GAMMA = 0.2792042470149142
 
 #: The weighting families :class:`CPTParams` accepts.
-WEIGHTINGS = ("tk", "prelec", "identity", "pwl")
+WEIGHTINGS = ("tk", "prelec", "identity", "pwl", "llo", "prelec2")
+
+#: The two-parameter families (curvature ``gamma``/``delta`` and an elevation per domain).
+TWO_PARAMETER = ("llo", "prelec2")
 
 #: Slack allowed when checking that a piecewise-linear weighting starts at 0, ends at 1 and
 #: never steps down at a breakpoint (published fits are rounded to about 8 digits).
@@ -51,7 +66,18 @@ PWL_TOL = 1e-6
 Scalar = float | torch.Tensor
 
 #: The numeric fields (each a float or a tensor), in declaration order.
-NUMERIC_FIELDS = ("alpha", "beta", "lam", "gamma", "delta", "ref")
+NUMERIC_FIELDS = (
+    "alpha",
+    "beta",
+    "lam",
+    "gamma",
+    "delta",
+    "ref",
+    "elevation_gain",
+    "elevation_loss",
+)
+#: The elevations of the two-parameter weightings.
+ELEVATION_FIELDS = ("elevation_gain", "elevation_loss")
 
 
 def _is_tensor(x: Any) -> bool:
@@ -158,12 +184,16 @@ class CPTParams:
         alpha: curvature of gains, ``u(x) = x^alpha`` for ``x >= 0``; > 0.
         beta: curvature of losses, ``u(x) = -lam * (-x)^beta`` for ``x < 0``; > 0.
         lam: loss aversion ``lambda``; > 0.
-        gamma: weighting parameter of gains (``w+``); TK: >= 0.2792, Prelec: > 0.
-        delta: weighting parameter of losses (``w-``); same ranges as ``gamma``.
-        weighting: ``"tk"``, ``"prelec"``, ``"identity"`` or ``"pwl"``.
+        gamma: weighting parameter (curvature) of gains (``w+``); TK: >= 0.2792, the others:
+            > 0.
+        delta: weighting parameter (curvature) of losses (``w-``); same ranges as ``gamma``.
+        weighting: ``"tk"``, ``"prelec"``, ``"identity"``, ``"pwl"``, ``"llo"`` or
+            ``"prelec2"``.
         pwl_gain, pwl_loss: for ``"pwl"`` only, the ``L`` lists of ``w+`` and ``w-``.
         ref: reference point (any finite number, default 0): outcomes ``x >= ref`` are gains,
             the others losses, and ``x`` is valued ``u(x - ref)``.
+        elevation_gain, elevation_loss: elevation of ``w+`` / ``w-`` for ``"llo"`` and
+            ``"prelec2"`` (> 0, default 1); must stay 1 for the other families.
         validate: check the values (default); ``False`` skips the checks (and their syncs).
 
     Raises:
@@ -179,6 +209,8 @@ class CPTParams:
     pwl_gain: tuple[float, ...] | None = None
     pwl_loss: tuple[float, ...] | None = None
     ref: Scalar = 0.0
+    elevation_gain: Scalar = 1.0
+    elevation_loss: Scalar = 1.0
     validate: bool = field(default=True, repr=False)
 
     def __post_init__(self) -> None:
@@ -206,7 +238,18 @@ class CPTParams:
         for name in ("alpha", "beta", "lam"):
             _check_positive(name, getattr(self, name))
         _check_finite("ref", self.ref)
-        if self.weighting in ("tk", "prelec"):
+        if self.weighting in TWO_PARAMETER:
+            for name in ELEVATION_FIELDS:
+                _check_positive(name, getattr(self, name))
+        else:
+            for name in ELEVATION_FIELDS:
+                v = getattr(self, name)
+                if _is_tensor(v) or v != 1.0:
+                    raise UserError(
+                        f"{name} applies to weighting llo or prelec2 only, not "
+                        f"{self.weighting!r} (got {name}={v!r})"
+                    )
+        if self.weighting in ("tk", "prelec", *TWO_PARAMETER):
             for name in ("gamma", "delta"):
                 _check_positive(name, getattr(self, name))
                 if self.weighting == "tk":
@@ -227,7 +270,8 @@ class CPTParams:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> CPTParams:
         """Build from a mapping: either this class's field names, or the reference-file format
-        ``{"alpha", "beta", "lambda", "w_plus": {"kind", "gamma"|"a"|"L"}, "w_minus": {...}}``
+        ``{"alpha", "beta", "lambda", "w_plus": {"kind", "gamma"|"a"|"L", "elevation"},
+        "w_minus": {...}}``
         (with an optional ``"ref"``, default 0)."""
         if "w_plus" not in d and "w_minus" not in d:
             known = {f.name for f in dataclasses.fields(cls)}
@@ -246,12 +290,16 @@ class CPTParams:
         def par(w: Mapping[str, Any]) -> float:
             return float(w.get("gamma", w.get("a", 1.0)))
 
+        curved = kind in ("tk", "prelec", *TWO_PARAMETER)
+        two = kind in TWO_PARAMETER
         return cls(
             alpha=d["alpha"],
             beta=d["beta"],
             lam=d.get("lambda", d.get("lam")),
-            gamma=par(wp) if kind in ("tk", "prelec") else 1.0,
-            delta=par(wm) if kind in ("tk", "prelec") else 1.0,
+            gamma=par(wp) if curved else 1.0,
+            delta=par(wm) if curved else 1.0,
+            elevation_gain=float(wp.get("elevation", 1.0)) if two else 1.0,
+            elevation_loss=float(wm.get("elevation", 1.0)) if two else 1.0,
             weighting=kind,
             pwl_gain=wp.get("L") if kind == "pwl" else None,
             pwl_loss=wm.get("L") if kind == "pwl" else None,
@@ -377,6 +425,12 @@ def stack_params(
         delta=col("delta"),
         # every ref a float 0: keep the float (the estimator's fast path skips the shift)
         ref=0.0 if all(not _is_tensor(p.ref) and p.ref == 0.0 for p in params) else col("ref"),
+        # elevations stay floats for the one-parameter families (they must be 1 there)
+        **(
+            {name: col(name) for name in ELEVATION_FIELDS}
+            if first.weighting in TWO_PARAMETER
+            else {}
+        ),
         weighting=first.weighting,
         pwl_gain=first.pwl_gain,
         pwl_loss=first.pwl_loss,

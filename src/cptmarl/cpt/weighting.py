@@ -11,6 +11,7 @@ exact for the parameter because ``w(0)`` and ``w(1)`` do not depend on it).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import torch
@@ -57,6 +58,26 @@ def prelec_from_log(log_p: torch.Tensor, a: float | torch.Tensor) -> torch.Tenso
     return torch.exp(-torch.exp(torch.log(-log_p) * a))
 
 
+def llo_from_logs(
+    log_p: torch.Tensor,
+    log_1mp: torch.Tensor,
+    g: float | torch.Tensor,
+    e: float | torch.Tensor,
+) -> torch.Tensor:
+    """Linear-in-log-odds ``w`` from ``log p`` and ``log(1-p)`` (no edge pinning):
+    ``exp(a - logaddexp(a, g log(1-p)))`` with ``a = log e + g log p``."""
+    log_e = torch.log(e) if isinstance(e, torch.Tensor) else math.log(e)
+    a = log_p * g + log_e
+    return torch.exp(a - torch.logaddexp(a, log_1mp * g))
+
+
+def prelec2_from_log(
+    log_p: torch.Tensor, g: float | torch.Tensor, e: float | torch.Tensor
+) -> torch.Tensor:
+    """Two-parameter Prelec ``w = exp(-e (-log p)^g)`` from ``log p`` (no edge pinning)."""
+    return torch.exp(-torch.exp(torch.log(-log_p) * g) * e)
+
+
 def tk_weight(p: torch.Tensor, g: float | torch.Tensor) -> torch.Tensor:
     """Tversky–Kahneman (1992) ``w(p) = p^g / (p^g + (1-p)^g)^(1/g)``, computed in log space.
 
@@ -79,6 +100,39 @@ def prelec_weight(p: torch.Tensor, a: float | torch.Tensor) -> torch.Tensor:
     p = _as_float_tensor(p)
     lo, hi = _edges(p.dtype)
     return _finish(p, prelec_from_log(torch.log(p.clamp(lo, hi)), a))
+
+
+def llo_weight(
+    p: torch.Tensor, g: float | torch.Tensor, e: float | torch.Tensor = 1.0
+) -> torch.Tensor:
+    """Goldstein–Einhorn (1987) / linear in log odds ``w(p) = e p^g / (e p^g + (1-p)^g)``.
+
+    ``log(w / (1 - w)) = log e + g log(p / (1 - p))``: ``g`` sets the curvature (inverse S
+    for ``g < 1``), ``e`` the elevation (``w(1/2) = e / (1 + e)``).
+
+    Args:
+        p: probabilities, shape ``[...]`` (values outside [0, 1] are clamped to w=0 / w=1).
+        g: curvature > 0 (float or tensor broadcasting against ``p``).
+        e: elevation > 0 (float or tensor broadcasting against ``p``).
+    """
+    p = _as_float_tensor(p)
+    lp, lq = _logs(p)
+    return _finish(p, llo_from_logs(lp, lq, g, e))
+
+
+def prelec2_weight(
+    p: torch.Tensor, g: float | torch.Tensor, e: float | torch.Tensor = 1.0
+) -> torch.Tensor:
+    """Prelec (1998) two-parameter ``w(p) = exp(-e (-ln p)^g)``.
+
+    Args:
+        p: probabilities, shape ``[...]``.
+        g: curvature > 0 (float or tensor broadcasting against ``p``).
+        e: elevation > 0 (larger ``e``: lower ``w``; ``e = 1`` is the one-parameter form).
+    """
+    p = _as_float_tensor(p)
+    lo, hi = _edges(p.dtype)
+    return _finish(p, prelec2_from_log(torch.log(p.clamp(lo, hi)), g, e))
 
 
 def pwl_weight(p: torch.Tensor, L: Sequence[float]) -> torch.Tensor:
@@ -112,6 +166,14 @@ def _weight(p: torch.Tensor, params: CPTParams, gain: bool) -> torch.Tensor:
         return tk_weight(p, params.gamma if gain else params.delta)
     if kind == "prelec":
         return prelec_weight(p, params.gamma if gain else params.delta)
+    if kind == "llo":
+        if gain:
+            return llo_weight(p, params.gamma, params.elevation_gain)
+        return llo_weight(p, params.delta, params.elevation_loss)
+    if kind == "prelec2":
+        if gain:
+            return prelec2_weight(p, params.gamma, params.elevation_gain)
+        return prelec2_weight(p, params.delta, params.elevation_loss)
     if kind == "identity":
         return identity_weight(p)
     if kind == "pwl":
@@ -120,11 +182,13 @@ def _weight(p: torch.Tensor, params: CPTParams, gain: bool) -> torch.Tensor:
 
 
 def weight_gain(p: torch.Tensor, params: CPTParams) -> torch.Tensor:
-    """``w+(p)``: the weighting of gains (``gamma``, or ``pwl_gain``), elementwise.
+    """``w+(p)``: the weighting of gains (``gamma`` and, for ``llo``/``prelec2``,
+    ``elevation_gain``; or ``pwl_gain``), elementwise.
 
     Args:
         p: probabilities, shape ``[...]``.
-        params: :class:`CPTParams`; tensor fields broadcast against ``p``.
+        params: [`CPTParams`][cptmarl.cpt.params.CPTParams]; tensor fields broadcast
+            against ``p``.
 
     Returns:
         ``w+(p)``, shape ``broadcast(p, params)``; ``w(0) = 0`` and ``w(1) = 1`` exactly.
@@ -133,5 +197,6 @@ def weight_gain(p: torch.Tensor, params: CPTParams) -> torch.Tensor:
 
 
 def weight_loss(p: torch.Tensor, params: CPTParams) -> torch.Tensor:
-    """``w-(p)``: the weighting of losses (``delta``, or ``pwl_loss``); see :func:`weight_gain`."""
+    """``w-(p)``: the weighting of losses (``delta`` and ``elevation_loss``, or ``pwl_loss``);
+    see [`weight_gain`][cptmarl.cpt.weighting.weight_gain]."""
     return _weight(p, params, gain=False)

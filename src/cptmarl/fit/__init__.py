@@ -21,9 +21,10 @@ from cptmarl.fit.data import (
     split_by_problem,
     tk92_table3,
 )
-from cptmarl.fit.fitting import FitResult, RecoveryResult, fit, recover
+from cptmarl.fit.fitting import FitResult, fit
 from cptmarl.fit.models import ModelSpec, predict
 from cptmarl.fit.profile import load_fit_params
+from cptmarl.fit.recovery import RecoveryResult, recover
 
 __all__ = [
     "FitData",

@@ -48,9 +48,22 @@ from cptmarl.fit.tk92 import PUBLISHED
 
 F64 = torch.float64
 MODELS = ("cpt", "eu", "ev")
-FIT_WEIGHTINGS = ("tk", "prelec", "pwl", "identity")
+FIT_WEIGHTINGS = ("tk", "prelec", "pwl", "identity", "llo", "prelec2")
+#: The families with a curvature per domain (``gamma``, ``delta``).
+CURVED = ("tk", "prelec", "llo", "prelec2")
+#: The families that add an elevation per domain.
+TWO_PARAMETER = ("llo", "prelec2")
 #: The scalar parameters, in the order of ``z``'s columns (pwl knots follow).
-SCALAR_NAMES = ("alpha", "beta", "gamma", "delta", "lam", "phi")
+SCALAR_NAMES = (
+    "alpha",
+    "beta",
+    "gamma",
+    "delta",
+    "elevation_gain",
+    "elevation_loss",
+    "lam",
+    "phi",
+)
 #: Natural-scale bounds ``(lo, hi, scale)`` of the fitted parameters (``gamma``/``delta``
 #: depend on the weighting: :func:`bounds`).
 BOUNDS: dict[str, tuple[float, float, str]] = {
@@ -59,9 +72,16 @@ BOUNDS: dict[str, tuple[float, float, str]] = {
     "lam": (0.1, 10.0, "log"),
     "phi": (1e-4, 1e3, "log"),
 }
-WEIGHT_BOUNDS = {"tk": (TK_MIN_GAMMA, 2.0, "linear"), "prelec": (0.05, 3.0, "linear")}
+WEIGHT_BOUNDS = {
+    "tk": (TK_MIN_GAMMA, 2.0, "linear"),
+    "prelec": (0.05, 3.0, "linear"),
+    "llo": (0.05, 3.0, "linear"),
+    "prelec2": (0.05, 3.0, "linear"),
+}
+#: Elevations of the two-parameter weightings, on a log scale (1 is no elevation change).
+ELEVATION_BOUNDS = (0.05, 20.0, "log")
 #: Values that parameters the data cannot identify keep (TK92's medians), and starting values.
-DEFAULTS = {**PUBLISHED, "phi": 1.0}
+DEFAULTS = {**PUBLISHED, "phi": 1.0, "elevation_gain": 1.0, "elevation_loss": 1.0}
 #: What each parameter is, for messages and reports.
 MEANINGS = {
     "alpha": "curvature of gains",
@@ -69,14 +89,22 @@ MEANINGS = {
     "lam": "loss aversion",
     "gamma": "weighting of gains",
     "delta": "weighting of losses",
+    "elevation_gain": "elevation of the weighting of gains",
+    "elevation_loss": "elevation of the weighting of losses",
     "phi": "choice sensitivity (logit)",
 }
 
 
-def bounds(name: str, weighting: str) -> tuple[float, float, str]:
-    """``(lo, hi, scale)`` of a scalar parameter."""
+def bounds(name: str, weighting: str, utility_max: float = 2.0) -> tuple[float, float, str]:
+    """``(lo, hi, scale)`` of a scalar parameter (``utility_max``: the upper bound of the
+    utility exponents ``alpha`` and ``beta``)."""
     if name in ("gamma", "delta"):
         return WEIGHT_BOUNDS[weighting]
+    if name in ("elevation_gain", "elevation_loss"):
+        return ELEVATION_BOUNDS
+    if name in ("alpha", "beta"):
+        lo, _, scale = BOUNDS[name]
+        return lo, utility_max, scale
     return BOUNDS[name]
 
 
@@ -105,6 +133,8 @@ class ModelSpec:
         pwl_segments: for ``pwl``: the number of linear pieces (knots at ``k / n``).
         fixed: parameters held at a value (``--fix``), e.g. ``{"lam": 2.25}``.
         ref: the reference point (outcomes ``>= ref`` are gains).
+        utility_max: upper bound of ``alpha`` and ``beta`` (default 2; the CE likelihood uses
+            4, since people's exponents exceed 1: Bruhin et al. 2010).
     """
 
     kind: str
@@ -113,6 +143,7 @@ class ModelSpec:
     pwl_segments: int = 4
     fixed: Mapping[str, float] = field(default_factory=dict)
     ref: float = 0.0
+    utility_max: float = 2.0
 
     def __post_init__(self) -> None:
         if self.kind not in ("ce", "choice"):
@@ -130,6 +161,8 @@ class ModelSpec:
             raise UserError(f"--pwl-segments must be a whole number in 1..20, got {n!r}")
         if not math.isfinite(float(self.ref)):
             raise UserError(f"ref must be a finite number, got {self.ref!r}")
+        if not (isinstance(self.utility_max, int | float) and 1.0 <= self.utility_max <= 10.0):
+            raise UserError(f"utility_max must lie in [1, 10], got {self.utility_max!r}")
         roles = self._model_roles()
         for name, value in self.fixed.items():
             if name not in roles:
@@ -180,8 +213,10 @@ class ModelSpec:
     def scalar_names(self) -> tuple[str, ...]:
         """The scalar parameters this model has (free or not)."""
         names = ["alpha", "beta", "lam"]
-        if self.cpt_weighting in ("tk", "prelec"):
+        if self.cpt_weighting in CURVED:
             names += ["gamma", "delta"]
+        if self.cpt_weighting in TWO_PARAMETER:
+            names += ["elevation_gain", "elevation_loss"]
         if self.kind == "choice":
             names.append("phi")
         return tuple(n for n in SCALAR_NAMES if n in names)
@@ -234,7 +269,7 @@ class ModelSpec:
         lead = z.shape[:-1]
         out: dict[str, torch.Tensor] = {}
         for j, name in enumerate(free):
-            lo, hi, scale = bounds(name, self.cpt_weighting)
+            lo, hi, scale = bounds(name, self.cpt_weighting, self.utility_max)
             out[name] = _from_unit(torch.sigmoid(z[..., j]), lo, hi, scale)
         for name in self.scalar_names:
             if name in held:
@@ -258,7 +293,7 @@ class ModelSpec:
         pwl knots ``[S, n + 1]``), clamped just inside the bounds."""
         cols = []
         for name in self.free_scalars(extra_held):
-            lo, hi, scale = bounds(name, self.cpt_weighting)
+            lo, hi, scale = bounds(name, self.cpt_weighting, self.utility_max)
             u = _to_unit(torch.as_tensor(values[name], dtype=F64), lo, hi, scale)
             u = u.clamp(1e-6, 1 - 1e-6)
             cols.append(torch.log(u) - torch.log1p(-u))
@@ -294,8 +329,13 @@ class ModelSpec:
             return t.reshape(*t.shape, *([1] * trailing))
 
         extra = {}
-        if self.cpt_weighting in ("tk", "prelec"):
+        if self.cpt_weighting in CURVED:
             extra = {"gamma": shape(nat["gamma"]), "delta": shape(nat["delta"])}
+        if self.cpt_weighting in TWO_PARAMETER:
+            extra.update(
+                elevation_gain=shape(nat["elevation_gain"]),
+                elevation_loss=shape(nat["elevation_loss"]),
+            )
         weighting = "identity" if self.is_pwl else self.cpt_weighting
         return CPTParams(
             alpha=shape(nat["alpha"]),
@@ -325,8 +365,13 @@ class ModelSpec:
         """Set ``index`` as a validated, plain :class:`CPTParams` (floats), for profiles."""
         vals = {k: float(nat[k][index]) for k in ("alpha", "beta", "lam")}
         extra: dict = {}
-        if self.cpt_weighting in ("tk", "prelec"):
+        if self.cpt_weighting in CURVED:
             extra = {"gamma": float(nat["gamma"][index]), "delta": float(nat["delta"][index])}
+        if self.cpt_weighting in TWO_PARAMETER:
+            extra.update(
+                elevation_gain=float(nat["elevation_gain"][index]),
+                elevation_loss=float(nat["elevation_loss"][index]),
+            )
         if self.is_pwl:
             extra = {
                 "pwl_gain": self.pwl_list(nat["w+"][index].tolist()),

@@ -33,6 +33,9 @@ def params_record(result: Any) -> dict[str, Any]:
     if params.get("pwl_gain") is None:
         params.pop("pwl_gain", None)
         params.pop("pwl_loss", None)
+    if params.get("weighting") not in ("llo", "prelec2"):  # elevations are 1 there: not stored
+        params.pop("elevation_gain", None)
+        params.pop("elevation_loss", None)
     record: dict[str, Any] = {
         "format": FORMAT,
         "version": VERSION,

@@ -13,8 +13,9 @@ from cptmarl.errors import UserError
 _CPT_KEYS = ("alpha", "beta", "lam", "gamma", "delta", "weighting", "ref")
 _CONST_KEYS = ("w_plus_const", "w_minus_const")
 _PWL_KEYS = ("pwl_gain", "pwl_loss")  # the L lists of weighting: pwl (instead of gamma, delta)
+_ELEVATION_KEYS = ("elevation_gain", "elevation_loss")  # of weighting: llo or prelec2
 #: Every key of a CPT profile mapping (what ``agents[i].KEY`` may set).
-PROFILE_KEYS = _CPT_KEYS + _CONST_KEYS + _PWL_KEYS
+PROFILE_KEYS = _CPT_KEYS + _CONST_KEYS + _PWL_KEYS + _ELEVATION_KEYS
 
 
 def parse_agent(entry: Any, where: str) -> AgentRisk:
@@ -40,11 +41,10 @@ def parse_agent(entry: Any, where: str) -> AgentRisk:
         raise UserError(
             f"{where}: a risk profile must be 'neutral', a preset name or a mapping, got {entry!r}"
         )
-    unknown = set(entry) - set(_CPT_KEYS) - set(_CONST_KEYS) - set(_PWL_KEYS)
+    unknown = set(entry) - set(PROFILE_KEYS)
     if unknown:
         raise UserError(
-            f"{where}: unknown key(s) {sorted(unknown)}; allowed: "
-            f"{', '.join(_CPT_KEYS + _CONST_KEYS + _PWL_KEYS)}"
+            f"{where}: unknown key(s) {sorted(unknown)}; allowed: {', '.join(PROFILE_KEYS)}"
         )
     needed = ("alpha", "beta", "lam")
     if entry.get("weighting") != "pwl":
@@ -53,7 +53,8 @@ def parse_agent(entry: Any, where: str) -> AgentRisk:
     if missing:
         raise UserError(f"{where}: missing CPT parameter(s) {missing}")
     try:
-        params = CPTParams(**{k: entry[k] for k in _CPT_KEYS + _PWL_KEYS if k in entry})
+        keys = _CPT_KEYS + _PWL_KEYS + _ELEVATION_KEYS
+        params = CPTParams(**{k: entry[k] for k in keys if k in entry})
     except (TypeError, ValueError) as exc:
         raise UserError(f"{where}: {exc}") from None
     consts = {k: float(entry.get(k, 1.0)) for k in _CONST_KEYS}
@@ -159,6 +160,8 @@ def describe(
             params = {k: _plain(getattr(r.params, k)) for k in _CPT_KEYS}
             if r.params.weighting == "pwl":
                 params.update({k: list(getattr(r.params, k)) for k in _PWL_KEYS})
+            if r.params.weighting in ("llo", "prelec2"):
+                params.update({k: _plain(getattr(r.params, k)) for k in _ELEVATION_KEYS})
             params.update(w_plus_const=r.w_plus_const, w_minus_const=r.w_minus_const)
         if r.is_fixed:
             out.append({"name": name, "risk": "fixed", "params": None, "policy": r.policy, **sizes})
