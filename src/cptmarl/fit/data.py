@@ -36,7 +36,7 @@ from cptmarl.fit import tk92
 
 F64 = torch.float64
 KINDS = ("ce", "choice")
-FORMATS = ("csv", "choices13k")
+FORMATS = ("csv", "choices13k", "bruhin2010")
 #: The built-in data sets, by the name ``--data`` takes.
 BUILTIN = ("tk92-table3",)
 #: Allowed deviation of a lottery's probabilities from summing to 1 (CSV text is rounded).
@@ -488,7 +488,8 @@ def load_data(
         data: a built-in name (``tk92-table3``), a CSV file, or a Choices13k folder.
         kind: ``"ce"`` or ``"choice"``; None infers it from the data (the built-in table and
             Choices13k; a CSV by its columns: ``ce`` or ``b_rate``/``b_count``).
-        fmt: ``"csv"`` or ``"choices13k"``; None: ``choices13k`` for a folder holding its two
+        fmt: ``"csv"``, ``"choices13k"`` or ``"bruhin2010"`` (a file of Bruhin et al. 2010,
+            or a folder of them: [`read_bruhin2010`][cptmarl.fit.bruhin.read_bruhin2010]); None: ``choices13k`` for a folder holding its two
             files, ``csv`` otherwise.
         all_problems: Choices13k only: keep every row (see :func:`read_choices13k`).
 
@@ -512,6 +513,10 @@ def load_data(
             fmt = "choices13k" if has_c13k else "csv"
         if fmt == "choices13k":
             found = read_choices13k(path, all_problems=all_problems)
+        elif fmt == "bruhin2010":
+            from cptmarl.fit.bruhin import read_bruhin2010  # (it imports this module)
+
+            found = read_bruhin2010(path)
         else:
             if not path.exists() and not path.suffix:
                 raise UserError(
