@@ -489,8 +489,8 @@ def load_data(
         kind: ``"ce"`` or ``"choice"``; None infers it from the data (the built-in table and
             Choices13k; a CSV by its columns: ``ce`` or ``b_rate``/``b_count``).
         fmt: ``"csv"``, ``"choices13k"`` or ``"bruhin2010"`` (a file of Bruhin et al. 2010,
-            or a folder of them: [`read_bruhin2010`][cptmarl.fit.bruhin.read_bruhin2010]); None: ``choices13k`` for a folder holding its two
-            files, ``csv`` otherwise.
+            or a folder of them: [`read_bruhin2010`][cptmarl.fit.bruhin.read_bruhin2010]);
+            None: ``choices13k`` for a folder holding its two files, ``csv`` otherwise.
         all_problems: Choices13k only: keep every row (see :func:`read_choices13k`).
 
     Raises:

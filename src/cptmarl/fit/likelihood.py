@@ -171,11 +171,97 @@ def profile_nll(
     resid2 = ((pred - observed) / groups.scale) ** 2
     var, n = group_variances(resid2, groups, counts)
     c = counts.expand_as(pred)
-    # n log sigma^2 + n when sigma^2 = ss / n; with a floored sigma the sum of squares no longer equals n * sigma^2: use the exact form
+    # n log sigma^2 + n when sigma^2 = ss / n; a floored sigma needs the exact form
     sq = torch.zeros_like(var).index_add_(1, groups.group, c * resid2)
     fit_term = 0.5 * (n * var.log() + sq / var).sum(1)
     const = (c * (groups.scale.log() + HALF_LOG_2PI)).sum(1)
     return fit_term + const, var
+
+
+@dataclass(frozen=True)
+class Design:
+    """The distinct lotteries of the rows: predictions depend on the lottery only, so they
+    (and their Jacobians) are computed once per distinct lottery and gathered to the rows
+    (Bruhin et al.'s 17,800 CEs are of 118 lotteries).
+
+    Attributes:
+        lotteries: a [`FitData`][cptmarl.fit.data.FitData] of the ``P`` distinct lotteries.
+        index: ``[N]`` long, each row's lottery in ``lotteries``.
+    """
+
+    lotteries: FitData
+    index: torch.Tensor
+
+    @classmethod
+    def of(cls, data: FitData) -> Design:
+        rows = torch.cat([data.a.outcomes, data.a.probs], dim=1)
+        unique, index = torch.unique(rows, dim=0, return_inverse=True)
+        m = data.a.outcomes.shape[1]
+        lots = Lotteries(unique[:, :m].contiguous(), unique[:, m:].contiguous())
+        p = len(unique)
+        only = FitData(
+            kind="ce",
+            source=data.source,
+            a=lots,
+            b=None,
+            observed=torch.zeros(p, dtype=F64),
+            trials=torch.ones(p, dtype=F64),
+            problem=torch.arange(p),
+        )
+        return cls(only, index)
+
+    def predict(self, spec: ModelSpec, nat) -> torch.Tensor:
+        """``[S, N]`` predicted CEs of the rows."""
+        with torch.no_grad():
+            return predict(spec, nat, self.lotteries)[:, self.index]
+
+    def jacobian(self, spec: ModelSpec, z: torch.Tensor, held) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(pred [S, P], d pred / d z [S, P, k])`` on the distinct lotteries."""
+        p = len(self.lotteries)
+        copies = z.detach().unsqueeze(1).expand(-1, p, -1).clone().requires_grad_(True)
+        with torch.enable_grad():
+            pred = predict(spec, spec.natural(copies, held), self.lotteries, per_row=True)
+            (jac,) = torch.autograd.grad(pred.sum(), copies)
+        return pred.detach(), jac
+
+    def gauss_newton(
+        self, spec: ModelSpec, z: torch.Tensor, held, observed: torch.Tensor, weight: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """For ``sum_r weight_r (pred_r - observed_r)^2 / 2`` (``weight`` ``[S, N]``): the
+        residuals ``[S, N]``, gradient ``[S, k]`` and Gauss-Newton matrix ``[S, k, k]``, the
+        row sums done per distinct lottery first."""
+        pred_u, jac = self.jacobian(spec, z, held)
+        resid = pred_u[:, self.index] - observed
+        p = len(self.lotteries)
+        wr = torch.zeros(len(z), p, dtype=F64).index_add_(1, self.index, weight * resid)
+        ww = torch.zeros(len(z), p, dtype=F64).index_add_(1, self.index, weight)
+        grad = torch.einsum("sp,spk->sk", wr, jac)
+        hess = torch.einsum("sp,spk,spl->skl", ww, jac, jac)
+        return resid, grad, hess
+
+
+@dataclass
+class WeightedCE:
+    """Weighted least squares of ``S`` sets, ``sum_r w_sr (CE_r - ce_r)^2 / sum_r w_sr``
+    (``weights`` ``[S, N]``), for [`minimize`][cptmarl.fit.objective.minimize]; the mixture's
+    M-step."""
+
+    spec: ModelSpec
+    design: Design
+    observed: torch.Tensor
+    held: dict[str, float]
+    weights: torch.Tensor
+
+    def values(self, z: torch.Tensor, sets: torch.Tensor) -> torch.Tensor:
+        pred = self.design.predict(self.spec, self.spec.natural(z, self.held))
+        w = self.weights[sets]
+        return (w * (pred - self.observed) ** 2).sum(1) / w.sum(1)
+
+    def derivatives(self, z: torch.Tensor, sets: torch.Tensor):
+        w = self.weights[sets]
+        w = w / w.sum(1, keepdim=True)
+        resid, grad, hess = self.design.gauss_newton(self.spec, z, self.held, self.observed, w)
+        return (w * resid**2).sum(1), 2.0 * grad, 2.0 * hess
 
 
 @dataclass
@@ -192,33 +278,32 @@ class ProfiledCE:
     groups: ErrorGroups
     held: dict[str, float]
     counts: torch.Tensor
+    design: Design | None = None
+
+    def __post_init__(self) -> None:
+        if self.design is None:
+            self.design = Design.of(self.data)
 
     def _counts(self, sets: torch.Tensor) -> torch.Tensor:
         return self.counts if self.counts.shape[0] == 1 else self.counts[sets]
 
     def values(self, z: torch.Tensor, sets: torch.Tensor) -> torch.Tensor:
-        with torch.no_grad():
-            pred = predict(self.spec, self.spec.natural(z, self.held), self.data)
-            c = self._counts(sets)
-            nll, _ = profile_nll(pred, self.data.observed, self.groups, c)
-            return nll / c.sum(1)
+        pred = self.design.predict(self.spec, self.spec.natural(z, self.held))
+        c = self._counts(sets)
+        nll, _ = profile_nll(pred, self.data.observed, self.groups, c)
+        return nll / c.sum(1)
 
     def derivatives(self, z: torch.Tensor, sets: torch.Tensor):
         """Objective ``[S']``, gradient ``[S', k]`` and Gauss-Newton matrix ``[S', k, k]`` (the
         weighted least-squares model at the current sigmas; see the module docstring)."""
-        n = len(self.data)
-        copies = z.detach().unsqueeze(1).expand(-1, n, -1).clone().requires_grad_(True)
-        with torch.enable_grad():
-            pred = predict(self.spec, self.spec.natural(copies, self.held), self.data, per_row=True)
-            (jac,) = torch.autograd.grad(pred.sum(), copies)
-        pred = pred.detach()
+        pred = self.design.predict(self.spec, self.spec.natural(z, self.held))
         c = self._counts(sets).expand_as(pred)
         nll, var = profile_nll(pred, self.data.observed, self.groups, c)
         total = c.sum(1, keepdim=True)
         weight = c / (var[:, self.groups.group] * self.groups.scale**2) / total
-        resid = pred - self.data.observed
-        grad = torch.einsum("sn,snk->sk", weight * resid, jac)
-        hess = torch.einsum("sn,snk,snl->skl", weight, jac, jac)
+        _, grad, hess = self.design.gauss_newton(
+            self.spec, z, self.held, self.data.observed, weight
+        )
         return nll / total.squeeze(1), grad, hess
 
 
