@@ -7,6 +7,8 @@ Examples::
         --test-fraction 0.1 --seed 0 --out runs/fit-c13k
     cptmarl fit --data my_ces.csv --fix lam=2.25 --weighting prelec --out runs/mine
     cptmarl fit recover --data tk92-table3 --draws 50 --out runs/recover-tk92
+    cptmarl fit --format bruhin2010 --data ../shared/data/bruhin2010 --where female==0 \\
+        --weighting llo --errors per-subject --mixture 3 --restarts 10 --out runs/fit-mix
 
 Everything is computed before anything is written; the files of ``--out`` then appear
 together (a new folder is renamed into place; in an existing one each file is replaced
@@ -17,19 +19,16 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import shutil
-import tempfile
 from fractions import Fraction
-from pathlib import Path
 
 from cptmarl.commands.arguments import directory_path, whole_number
 from cptmarl.errors import UserError
 
 KINDS = ("ce", "choice")
-FORMATS = ("csv", "choices13k")
+FORMATS = ("csv", "choices13k", "bruhin2010")
 MODELS = ("cpt", "eu", "ev")
-WEIGHTINGS = ("tk", "prelec", "pwl", "identity")
+WEIGHTINGS = ("tk", "prelec", "pwl", "identity", "llo", "prelec2")
+ERRORS = ("none", "per-subject")
 LOSSES = ("sse", "binomial", "mse")
 
 
@@ -83,7 +82,8 @@ def _common(parser: argparse.ArgumentParser, *, required: bool) -> None:
         "--data",
         required=required,
         metavar="DATA",
-        help="tk92-table3 (built in), a CSV file, or a Choices13k folder",
+        help="tk92-table3 (built in), a CSV file, a Choices13k folder, or Bruhin et al.'s "
+        "files (one, or their folder: pooled)",
     )
     parser.add_argument(
         "--kind", choices=KINDS, default=None, help="ce or choice (default: from the data)"
@@ -93,8 +93,8 @@ def _common(parser: argparse.ArgumentParser, *, required: bool) -> None:
         dest="fmt",
         choices=FORMATS,
         default=None,
-        help="csv, or choices13k for a folder with c13k_selections.csv and c13k_problems.json "
-        "(default: choices13k for such a folder, else csv)",
+        help="csv, choices13k (a folder with c13k_selections.csv and c13k_problems.json; the "
+        "default for such a folder, else csv) or bruhin2010 (Bruhin et al. 2010's CSVs)",
     )
     parser.add_argument(
         "--all-problems",
@@ -108,7 +108,16 @@ def _common(parser: argparse.ArgumentParser, *, required: bool) -> None:
         help="cpt (default), eu (expected power utility) or ev (expected value)",
     )
     parser.add_argument(
-        "--weighting", choices=WEIGHTINGS, default="tk", help="cpt's weighting (default tk)"
+        "--weighting",
+        choices=WEIGHTINGS,
+        default="tk",
+        help="cpt's weighting (default tk; llo and prelec2 have an elevation per domain)",
+    )
+    parser.add_argument(
+        "--where",
+        metavar="COLUMN==VALUE",
+        default=None,
+        help="keep the rows whose column has this value, e.g. --where female==0",
     )
     parser.add_argument(
         "--pwl-segments",
@@ -178,6 +187,29 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="B",
         help="bootstrap resamples for 95%% CIs (default 100; 0: none)",
     )
+    p.add_argument(
+        "--errors",
+        choices=ERRORS,
+        default="none",
+        help="none (the --loss) or per-subject: CEs normal with sd sigma_{subject,domain} * "
+        "(z_max - z_min), maximum likelihood (Bruhin et al. 2010; CIs by a bootstrap over "
+        "subjects)",
+    )
+    p.add_argument(
+        "--per-subject",
+        action="store_true",
+        help="with --errors per-subject: also one parameter set per subject (subjects.csv)",
+    )
+    p.add_argument(
+        "--mixture",
+        type=whole_number,
+        default=None,
+        metavar="C",
+        help="with --errors per-subject: a mixture of C types by EM (types.csv, mixture.json)",
+    )
+    p.add_argument(
+        "--restarts", type=whole_number, default=10, help="--mixture's random restarts (10)"
+    )
     p.set_defaults(handler=run_fit, fit_parser=p)
     sub = p.add_subparsers(dest="fit_command", metavar="SUBCOMMAND")
     r = sub.add_parser(
@@ -212,193 +244,59 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     r.set_defaults(handler=run_recover)
 
 
-# ----------------------------------------------------------------------------- shared
-def _spec(args: argparse.Namespace, kind: str):
-    from cptmarl.fit import ModelSpec
+# ----------------------------------------------------------------------------- run
+def _options(args: argparse.Namespace):
+    from cptmarl.fit.run import FitOptions
 
-    fixed = parse_assignments(args.fix, "--fix")
-    ref = fixed.pop("ref", 0.0)
-    return ModelSpec(
-        kind=kind,
+    return FitOptions(
+        data=args.data,
+        out=args.out,
+        kind=args.kind,
+        fmt=args.fmt,
+        all_problems=args.all_problems,
         model=args.model,
         weighting=args.weighting,
         pwl_segments=args.pwl_segments,
-        fixed=fixed,
-        ref=ref,
+        loss=args.loss,
+        fixed=parse_assignments(args.fix, "--fix"),
+        starts=args.starts,
+        seed=args.seed,
+        threads=args.threads,
+        test_fraction=getattr(args, "test_fraction", 0.0),
+        bootstrap=getattr(args, "bootstrap", 0),
+        errors=getattr(args, "errors", "none"),
+        per_subject=getattr(args, "per_subject", False),
+        mixture=getattr(args, "mixture", None),
+        restarts=getattr(args, "restarts", 10),
+        where=args.where,
+        draws=getattr(args, "draws", None),
     )
 
 
-def _prepare(args: argparse.Namespace):
-    """Check the output folder, set threads, read the data, build the model."""
-    import torch
-
-    from cptmarl.fit import load_data
-
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {str(out)!r} is a file; name a folder")
-    limits = {"threads": 256, "starts": 64, "seed": 2**63 - 1, "pwl_segments": 20}
-    limits.update({"bootstrap": 100_000, "draws": 10_000})
-    for name, top in limits.items():
-        value = getattr(args, name, None)
-        low = 0 if name in ("seed", "bootstrap") else 1
-        if value is not None and not low <= value <= top:
-            flag = "--" + name.replace("_", "-")
-            raise UserError(f"{flag} must be a whole number in {low}..{top}, got {value}")
-    if args.threads is not None:
-        torch.set_num_threads(args.threads)
-    if args.model != "cpt" and args.weighting not in ("tk",):
-        raise UserError(f"--weighting {args.weighting} applies to --model cpt only")
-    data = load_data(args.data, args.kind, args.fmt, all_problems=args.all_problems)
-    if args.all_problems and data.source == "tk92-table3":
-        raise UserError("--all-problems applies to Choices13k only")
-    spec = _spec(args, data.kind)
-    return data, spec
-
-
-def write_outputs(out: Path, files: dict[str, bytes]) -> None:
-    """Write ``files`` (name -> bytes) into ``out`` so that none is seen half-written.
-
-    A new folder is filled under a temporary name next to it and renamed into place; in an
-    existing folder each file is replaced atomically (``os.replace``). An error leaves the
-    folder as it was before (the temporary copy is removed).
-    """
-    from cptmarl.training.io import atomic_write_bytes
-
-    out = Path(out)
-    parent = out.parent if str(out.parent) else Path(".")
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(dir=parent, prefix=f".{out.name}.", suffix=".tmp"))
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes it 0700; a new folder is 0777 - umask
-    except OSError as exc:
-        raise UserError(f"cannot write into {str(parent)!r}: {exc.strerror}") from None
-    try:
-        for name, data in files.items():
-            atomic_write_bytes(staging / name, data)
-        if not out.exists():
-            os.rename(staging, out)
-            return
-        for name in files:
-            os.replace(staging / name, out / name)
-    except OSError as exc:
-        raise UserError(f"cannot write {str(out)!r}: {exc.strerror}") from None
-    finally:
-        if staging.exists():
-            shutil.rmtree(staging, ignore_errors=True)
-
-
-def _json(obj) -> bytes:
-    import json
-
-    return (json.dumps(obj, indent=2, allow_nan=False) + "\n").encode()
-
-
-def _csv(columns, rows) -> bytes:
-    import csv
-    import io
-
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore", restval="")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buf.getvalue().encode()
+def _print(lines: list[str], quiet: bool) -> None:
+    if not quiet:
+        print("\n".join(lines[:-1]))
+    print(lines[-1])
 
 
 def _say(args):
     return None if args.quiet else (lambda msg: print(msg, flush=True))
 
 
-# ----------------------------------------------------------------------------- fit
 def run_fit(args: argparse.Namespace) -> int:
     if args.data is None or args.out is None:
         missing = "--data" if args.data is None else "--out"
         args.fit_parser.error(f"the following arguments are required: {missing}")
-    from cptmarl.fit import fit
-    from cptmarl.fit.figure import fit_figure
-    from cptmarl.fit.profile import params_record
-    from cptmarl.fit.report import (
-        fit_rows,
-        metrics_record,
-        report_markdown,
-        summary_lines,
-    )
+    from cptmarl.fit.run import run_fit as fit_and_write
 
-    data, spec = _prepare(args)
-    result = fit(
-        data,
-        spec,
-        loss=args.loss,
-        test_fraction=args.test_fraction,
-        seed=args.seed,
-        starts=args.starts,
-        bootstrap=args.bootstrap,
-        progress=_say(args),
-    )
-    params_path = str(args.out / "params.json")
-    files = {
-        "params.json": _json(params_record(result)),
-        "fit.csv": _csv(*fit_rows(result)),
-        "metrics.json": _json(metrics_record(result)),
-        "identifiability.json": _json(result.identifiability.to_dict()),
-        "report.md": report_markdown(result, params_path).encode(),
-        "fit.png": fit_figure(result),
-    }
-    write_outputs(args.out, files)
-    if not args.quiet:
-        print("\n".join(summary_lines(result)))
-    print(f"written to {args.out} (profile: agents: [{{fit: {params_path}}}])")
+    _print(fit_and_write(_options(args), progress=_say(args)), args.quiet)
     return 0
 
 
-# ----------------------------------------------------------------------------- recover
 def run_recover(args: argparse.Namespace) -> int:
-    from cptmarl.fit import recover
-    from cptmarl.fit.figure import recovery_figure
-    from cptmarl.fit.report import recovery_markdown
+    from cptmarl.fit.run import run_recover as recover_and_write
 
-    data, spec = _prepare(args)
     truth = parse_assignments(args.true, "--true")
-    rec = recover(
-        data,
-        spec,
-        loss=args.loss,
-        draws=args.draws,
-        truth=truth,
-        seed=args.seed,
-        noise_sd=args.noise_sd,
-        starts=args.starts,
-        progress=_say(args),
-    )
-    columns = [f"true_{n}" for n in rec.names] + [f"fitted_{n}" for n in rec.names]
-    rows = [
-        dict(
-            zip(columns, [f"{v:.10g}" for v in t.tolist() + f.tolist()], strict=True),
-        )
-        for t, f in zip(rec.truth, rec.fitted, strict=True)
-    ]
-    record = {
-        "data": data.source,
-        "model": spec.describe(),
-        "noise": rec.noise,
-        "errors": rec.errors,
-        "not_identified": rec.reference.identifiability.not_identified,
-        **rec.metrics,
-    }
-    text = recovery_markdown(rec)
-    files = {
-        "recovery.md": text.encode(),
-        "recovery.json": _json(record),
-        "recovery.csv": _csv(columns, rows),
-        "recovery.png": recovery_figure(rec),
-    }
-    write_outputs(args.out, files)
-    if not args.quiet:
-        for name in rec.names:
-            e = rec.errors[name]
-            corr = "n/a" if e["corr"] is None else f"{e['corr']:.3f}"
-            print(f"  {name:<9} MAE {e['mae']:.4g}  bias {e['bias']:+.4g}  corr {corr}")
-    print(f"written to {args.out}")
+    lines = recover_and_write(_options(args), truth, args.noise_sd, progress=_say(args))
+    _print(lines, args.quiet)
     return 0
