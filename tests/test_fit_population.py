@@ -93,7 +93,10 @@ def test_profile_nll_is_the_normal_likelihood_at_the_best_sigmas():
     data = _simulate([INVERSE_S], [3], seed=1)
     groups = error_groups(data)
     pred = torch.tensor(
-        [certainty_equivalent(*r, INVERSE_S) for r in zip(data.a.outcomes, data.a.probs)],
+        [
+            certainty_equivalent(*r, INVERSE_S)
+            for r in zip(data.a.outcomes, data.a.probs, strict=True)
+        ],
         dtype=F64,
     ).unsqueeze(0)
     nll, var = profile_nll(pred, data.observed, groups, torch.ones(1, len(data), dtype=F64))
