@@ -15,6 +15,12 @@ Parts (each with its wall time):
    at 2 torch threads.
 3. Recovery on the Choices13k design: ``draws`` parameter sets from the usual ranges, binomial
    choices with each problem's number of choices, refitted from 2 starts.
+4. Bruhin, Fehr-Duda & Epper (2010) (the authors' files, not shipped; skipped when the folder
+   is absent): the single-type fit (``--errors per-subject``, llo weighting) of each data set
+   next to the authors' own C=1 estimates, timed (target <= 5 s), and the 3-type mixture of
+   the 246 men (9,874 CEs) from 10 restarts, timed (target <= 60 s).
+
+``--parts bruhin`` runs part 4 alone and replaces its section in ``--out``.
 """
 
 from __future__ import annotations
@@ -35,6 +41,17 @@ from cptmarl.fit.tk92 import PUBLISHED
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_MSE = 0.0200
 TARGET_SECONDS = 30.0
+TARGET_SINGLE_S = 5.0
+TARGET_MIXTURE_S = 60.0
+BRUHIN_HEADING = "## Bruhin, Fehr-Duda & Epper (2010)"
+#: The authors' C=1 estimates (the first six numbers of their ``XXXX_startval_model1cl.csv``,
+#: kept with the data in armoutihansen/EETML): alpha, beta, gamma+, gamma-, delta+, delta-.
+AUTHORS_C1 = {
+    "ch03": (1.04102, 1.07708, 0.48217, 0.48732, 0.86914, 1.02976),
+    "ch06": (0.91632, 1.09339, 0.51887, 0.57859, 0.88595, 1.03863),
+    "cn05": (0.44642, 1.11367, 0.31739, 0.38094, 1.29355, 0.95184),
+}
+C1_NAMES = ("alpha", "beta", "gamma", "delta", "elevation_gain", "elevation_loss")
 
 
 def table3(lines: list[str]) -> None:
@@ -182,13 +199,112 @@ def choices13k(lines: list[str], folder: Path, splits: int, draws: int) -> None:
     print("\n".join(lines[-10:]), flush=True)
 
 
+def bruhin(lines: list[str], folder: Path) -> None:
+    from cptmarl.fit.bruhin import FILES, read_bruhin2010
+    from cptmarl.fit.likelihood_fit import fit_likelihood
+    from cptmarl.fit.mixture import fit_mixture
+    from cptmarl.fit.where import select_where
+
+    spec = ModelSpec("ce", weighting="llo", utility_max=4.0)
+    lines += [
+        BRUHIN_HEADING,
+        "",
+        "`cptmarl fit --format bruhin2010 --weighting llo --errors per-subject`: CEs normal "
+        "with sd sigma_{subject,domain} (z_max - z_min), sigmas profiled, 4 starts. The "
+        "authors' C=1 estimates are the first six numbers of their supplement's "
+        "`XXXX_startval_model1cl.csv`. Times are of a second fit in the same process (the "
+        "first call of the exact CPT value also imports torch's compiler machinery, "
+        "measured below).",
+        "",
+        "| data | CEs | subjects | alpha | beta | gamma+ | gamma- | delta+ | delta- | "
+        "log-likelihood | fit (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    t0 = time.perf_counter()
+    fit_likelihood(read_bruhin2010(folder / "ch06_data.csv"), spec, starts=1)
+    first = time.perf_counter() - t0
+    for name in FILES:
+        data = read_bruhin2010(folder / name)
+        t0 = time.perf_counter()
+        r = fit_likelihood(data, spec, starts=4)
+        wall = time.perf_counter() - t0
+        stem = name.removesuffix("_data.csv")
+        ours = " | ".join(f"{r.estimates[n]:.4f}" for n in C1_NAMES)
+        theirs = " | ".join(f"{v:.4f}" for v in AUTHORS_C1[stem])
+        n_subj = r.metrics["n_subjects"]
+        lines.append(
+            f"| {FILES[name]} (cptmarl) | {len(data)} | {n_subj} | {ours} | "
+            f"{r.metrics['log_likelihood']:.2f} | {wall:.2f} |"
+        )
+        lines.append(f"| {FILES[name]} (authors) | | | {theirs} | | |")
+    lines += [
+        "",
+        f"First call in a fresh process (Zurich 2006, 1 start): {first:.2f} s. Target for a "
+        f"single-type fit: <= {TARGET_SINGLE_S:g} s.",
+        "",
+    ]
+    men = select_where(read_bruhin2010(folder), "female==0")
+    t0 = time.perf_counter()
+    mix = fit_mixture(men, spec, 3, restarts=10, seed=0)
+    wall = time.perf_counter() - t0
+    lines += [
+        f"3-type mixture, men of the three experiments pooled ({len(men)} CEs, "
+        f"{mix.metrics['n_subjects']} subjects), 10 restarts by EM: **{wall:.1f} s** "
+        f"(target <= {TARGET_MIXTURE_S:g} s; {mix.metrics['em_iterations']} EM iterations), "
+        f"{mix.restarts_at_best} of 10 restarts at the best log-likelihood "
+        f"{mix.log_likelihood:.2f}; restarts: "
+        + ", ".join(f"{v:.2f}" for v in sorted(mix.restart_log_likelihoods, reverse=True))
+        + ".",
+        "",
+        "| type | share | " + " | ".join(C1_NAMES) + " |",
+        "|---|---|" + "---|" * len(C1_NAMES),
+    ]
+    for t, params in enumerate(mix.types):
+        lines.append(
+            f"| {t + 1} | {float(mix.shares[t]):.3f} | "
+            + " | ".join(f"{params[n]:.3f}" for n in C1_NAMES)
+            + " |"
+        )
+    lines.append("")
+    print("\n".join(lines[-12:]), flush=True)
+
+
+def _replace_section(text: str, heading: str, section: list[str]) -> str:
+    """``text`` with the section under ``heading`` (up to the next ``## `` heading or the
+    closing "Whole benchmark" line) replaced by ``section`` (appended when absent)."""
+    lines = text.split("\n")
+    if heading not in lines:
+        return text.rstrip("\n") + "\n\n" + "\n".join(section) + "\n"
+    start = lines.index(heading)
+    end = start + 1
+    while end < len(lines) and not (
+        lines[end].startswith("## ") or lines[end].startswith("Whole benchmark")
+    ):
+        end += 1
+    return "\n".join(lines[:start] + section + lines[end:])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/choices13k")
     parser.add_argument("--splits", type=int, default=5)
     parser.add_argument("--draws", type=int, default=20)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/results/fit.md")
+    parser.add_argument("--bruhin", type=Path, default=ROOT.parent / "shared/data/bruhin2010")
+    parser.add_argument("--parts", choices=("all", "bruhin"), default="all")
     args = parser.parse_args()
+    if args.parts == "bruhin":
+        section: list[str] = []
+        bruhin(section, args.bruhin)
+        old = args.out.read_text() if args.out.is_file() else "# cptmarl fit: checks and timings\n"
+        machine = (
+            f"`python benchmarks/fit.py {' '.join(sys.argv[1:])}` on {cpu_model()}, "
+            f"{os.cpu_count()} cores, torch {torch.__version__}, torch threads "
+            f"{torch.get_num_threads()}, load average {os.getloadavg()[0]:.2f} at the end."
+        )
+        args.out.write_text(_replace_section(old, BRUHIN_HEADING, [*section, machine, ""]))
+        print(f"written {args.out}")
+        return 0
     t0 = time.perf_counter()
     lines = [
         "# cptmarl fit: checks and timings",
@@ -205,6 +321,10 @@ def main() -> int:
         choices13k(lines, args.data, args.splits, args.draws)
     else:
         lines += [f"Choices13k: skipped ({args.data} not found).", ""]
+    if (args.bruhin / "ch03_data.csv").is_file():
+        bruhin(lines, args.bruhin)
+    else:
+        lines += [f"Bruhin et al. (2010): skipped ({args.bruhin} not found).", ""]
     lines += [
         f"Whole benchmark: {time.perf_counter() - t0:.0f} s; load average at the end "
         f"{os.getloadavg()[0]:.2f}.",

@@ -273,3 +273,32 @@ def test_single_type_fit_reproduces_the_authors_estimates_zurich_2006():
     for name, value in published.items():
         assert result.estimates[name] == pytest.approx(value, abs=1e-3), name
     assert math.isfinite(result.metrics["log_likelihood"])
+
+
+def test_population_profile_draws_types_by_share_and_records_them(tmp_path):
+    """``{population: params.json}`` gives each agent a type drawn by the shares (the same on a
+    rerun, each agent its own draw), ``type: k`` picks one, and agents.json records it."""
+    from cptmarl.training.agent_profiles import describe, parse_agents
+
+    path = tmp_path / "params.json"
+    types = [
+        {"share": 0.7, "params": INVERSE_S.to_dict()},
+        {"share": 0.3, "params": EU_TYPE.to_dict()},
+    ]
+    record = {"format": "cptmarl-fit-params", "version": 1, "params": INVERSE_S.to_dict()}
+    path.write_text(json.dumps({**record, "types": types}))
+    names = [f"bidder_{i}" for i in range(400)]
+    risks = parse_agents({"population": str(path)}, names)
+    drawn = [r.origin["type"] for r in risks]
+    assert 0.63 < drawn.count(1) / 400 < 0.77  # binomial(400, 0.7): sd 0.023
+    assert [r.origin["type"] for r in parse_agents({"population": str(path)}, names)] == drawn
+    assert risks[drawn.index(2)].params == EU_TYPE
+    picked = parse_agents({"population": str(path), "type": 2}, names[:3])
+    assert all(r.params == EU_TYPE and r.origin["how"] == "chosen" for r in picked)
+    row = describe(risks[:1], names[:1], [1], [1])[0]
+    assert row["population"]["type"] == drawn[0] and row["params"]["weighting"] == "llo"
+    with pytest.raises(UserError, match=r"type must be a whole number in 1..2, got 3"):
+        parse_agents({"population": str(path), "type": 3}, names[:1])
+    path.write_text(json.dumps(record))
+    with pytest.raises(UserError, match="has no 'types'"):
+        parse_agents({"population": str(path)}, names[:1])

@@ -143,6 +143,8 @@ class AgentRisk:
     w_plus_const: float = 1.0
     w_minus_const: float = 1.0
     policy: Any = None
+    #: where the parameters came from, for agents.json (e.g. the type drawn from a population)
+    origin: dict | None = None
 
     @property
     def is_cpt(self) -> bool:

@@ -68,6 +68,44 @@ def load_fit_params(path: str | Path) -> CPTParams:
         UserError: one line naming the file: missing, not JSON, not a fit's params file,
             written by a newer cptmarl, or holding parameters CPT rejects.
     """
+    record = _read_record(path)
+    return _params(record["params"], repr(str(path)), "params")
+
+
+def load_population(path: str | Path) -> list[tuple[float, CPTParams]]:
+    """The types of a mixture's ``params.json`` (``cptmarl fit --mixture C``): ``(share,
+    params)`` per type, in the file's order (type 1 first).
+
+    Raises:
+        UserError: one line naming the file: what
+            [`load_fit_params`][cptmarl.fit.profile.load_fit_params] rejects, no ``types``
+            list (not a mixture's fit), or shares that are not probabilities summing to 1.
+    """
+    name = repr(str(path))
+    record = _read_record(path)
+    types = record.get("types")
+    if not isinstance(types, list) or not types:
+        raise UserError(
+            f"{name} has no 'types': a population needs the params.json of a mixture "
+            "(cptmarl fit --errors per-subject --mixture C)"
+        )
+    out = []
+    for t, entry in enumerate(types, start=1):
+        share = entry.get("share") if isinstance(entry, dict) else None
+        if not isinstance(share, int | float) or isinstance(share, bool) or not 0 <= share <= 1:
+            raise UserError(f"{name}: types[{t}].share must be a number in [0, 1], got {share!r}")
+        params = entry.get("params")
+        if not isinstance(params, dict):
+            raise UserError(f"{name}: types[{t}] has no 'params' mapping; fit again")
+        out.append((float(share), _params(params, name, f"types[{t}].params")))
+    total = math.fsum(s for s, _ in out)
+    if abs(total - 1.0) > 1e-6:
+        raise UserError(f"{name}: the types' shares sum to {total:.6g}, not 1")
+    return out
+
+
+def _read_record(path: str | Path) -> dict:
+    """The JSON object of a fit's ``params.json``, checked for its format and version."""
     path = Path(path)
     name = repr(str(path))
     if not path.is_file():
@@ -88,16 +126,19 @@ def load_fit_params(path: str | Path) -> CPTParams:
         raise UserError(
             f"{name} has version {version!r}; this cptmarl reads version {VERSION} (upgrade it)"
         )
-    params = record.get("params")
-    if not isinstance(params, dict):
+    if not isinstance(record.get("params"), dict):
         raise UserError(f"{name} has no 'params' mapping; fit again")
+    return record
+
+
+def _params(params: dict, name: str, where: str) -> CPTParams:
     for key, value in params.items():
         if key in ("weighting", "pwl_gain", "pwl_loss"):
             continue
         if not isinstance(value, int | float) or isinstance(value, bool):
-            raise UserError(f"{name}: params.{key} must be a number, got {value!r}")
+            raise UserError(f"{name}: {where}.{key} must be a number, got {value!r}")
         if not math.isfinite(value):
-            raise UserError(f"{name}: params.{key} is {value!r}, not a finite number")
+            raise UserError(f"{name}: {where}.{key} is {value!r}, not a finite number")
     try:
         return CPTParams.from_dict(params)
     except (TypeError, ValueError) as exc:

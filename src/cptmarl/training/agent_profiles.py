@@ -20,8 +20,10 @@ PROFILE_KEYS = _CPT_KEYS + _CONST_KEYS + _PWL_KEYS + _ELEVATION_KEYS
 
 def parse_agent(entry: Any, where: str) -> AgentRisk:
     """One profile: ``"neutral"``/None, a CPT preset name, a mapping of CPT parameters,
-    ``{policy: ...}`` for a fixed-policy agent (see :func:`parse_policy`), or
-    ``{fit: path/to/params.json}``: the parameters ``cptmarl fit`` wrote (docs/fit.md)."""
+    ``{policy: ...}`` for a fixed-policy agent (see :func:`parse_policy`),
+    ``{fit: path/to/params.json}``: the parameters ``cptmarl fit`` wrote (docs/fit.md), or
+    ``{population: path/params.json}`` (``type: k``, ``seed: s``): a type of a mixture's fit,
+    drawn by its share or chosen."""
     from cptmarl.cpt import PRESETS, CPTParams
 
     if entry is None or entry == "neutral":
@@ -30,6 +32,8 @@ def parse_agent(entry: Any, where: str) -> AgentRisk:
         return AgentRisk(None, policy=parse_policy(entry, where))
     if isinstance(entry, Mapping) and "fit" in entry:
         return AgentRisk(_fitted_params(entry, where))
+    if isinstance(entry, Mapping) and "population" in entry:
+        return _population_member(entry, where)
     if isinstance(entry, str):
         if entry not in PRESETS:
             raise UserError(
@@ -62,6 +66,48 @@ def parse_agent(entry: Any, where: str) -> AgentRisk:
         if not v > 0:
             raise UserError(f"{where}: {k} must be > 0, got {v}")
     return AgentRisk(params, **consts)
+
+
+POPULATION_KEYS = ("population", "type", "seed")
+
+
+def _population_member(entry: Mapping[str, Any], where: str) -> AgentRisk:
+    """An agent of ``{population: path/params.json}`` (a mixture's fit): the type drawn by
+    the shares, from a generator seeded by ``seed`` (default 0) and the agent's place in the
+    config, so each agent draws on its own and a rerun draws the same; ``type: k`` picks type
+    ``k`` (1-based, as in types.csv). ``origin`` records the draw for agents.json."""
+    import random
+    import zlib
+
+    from cptmarl.fit.profile import load_population
+
+    extra = set(entry) - set(POPULATION_KEYS)
+    if extra:
+        raise UserError(
+            f"{where}: a population profile takes {', '.join(POPULATION_KEYS)}, got {sorted(extra)}"
+        )
+    path = entry["population"]
+    if not isinstance(path, str) or not path.strip():
+        raise UserError(f"{where}: population must be the path of a params.json, got {path!r}")
+    try:
+        types = load_population(path)
+    except UserError as exc:
+        raise UserError(f"{where}: {exc}") from None
+    seed = entry.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise UserError(f"{where}: seed must be a whole number >= 0, got {seed!r}")
+    if "type" in entry:
+        k = entry["type"]
+        if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= len(types):
+            raise UserError(f"{where}: type must be a whole number in 1..{len(types)}, got {k!r}")
+        how = "chosen"
+    else:
+        rng = random.Random(zlib.crc32(f"{seed}|{where}".encode()))
+        k = rng.choices(range(1, len(types) + 1), weights=[s for s, _ in types])[0]
+        how = "drawn"
+    share, params = types[k - 1]
+    origin = {"population": path, "type": k, "share": share, "how": how, "seed": seed}
+    return AgentRisk(params, origin=origin)
 
 
 def _fitted_params(entry: Mapping[str, Any], where: str):
@@ -124,6 +170,9 @@ def parse_agents(spec: Any, agent_names: list[str]) -> list[AgentRisk]:
                 f"({', '.join(agent_names)})"
             )
         return [parse_agent(e, f"agents[{i}] ({agent_names[i]})") for i, e in enumerate(spec)]
+    if isinstance(spec, Mapping) and "population" in spec and "type" not in spec:
+        # one population for everyone: each agent draws its own type
+        return [parse_agent(spec, f"agents ({name})") for name in agent_names]
     risk = parse_agent(spec, "agents")
     return [risk] * n
 
@@ -167,7 +216,10 @@ def describe(
             out.append({"name": name, "risk": "fixed", "params": None, "policy": r.policy, **sizes})
             continue
         risk = "cpt" if r.is_cpt else "neutral"
-        out.append({"name": name, "risk": risk, "params": params, **sizes})
+        record = {"name": name, "risk": risk, "params": params, **sizes}
+        if r.origin is not None:
+            record["population"] = dict(r.origin)
+        out.append(record)
     return out
 
 
