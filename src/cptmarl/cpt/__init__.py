@@ -2,14 +2,19 @@
 
 Public API:
 
-- :class:`CPTParams`, :data:`PRESETS`, :func:`get_preset`, :func:`stack_params`
-- :func:`utility`, :func:`inverse_utility`
-- :func:`weight_gain`, :func:`weight_loss` (and the families :func:`tk_weight`,
-  :func:`prelec_weight`, :func:`pwl_weight`, and the two-parameter :func:`llo_weight`,
-  :func:`prelec2_weight`)
-- :func:`cpt_value`, :func:`decision_weights`, :func:`certainty_equivalent` (exact, float64),
-  :func:`cpt_value_batched` (exact, many lotteries at once)
-- :func:`cpt_estimate`, :func:`cpt_estimate_parts` (batch estimator from samples)
+- [`CPTParams`][cptmarl.cpt.CPTParams], ``PRESETS``,
+[`get_preset`][cptmarl.cpt.get_preset], [`stack_params`][cptmarl.cpt.stack_params]
+- ``utility``, [`inverse_utility`][cptmarl.cpt.inverse_utility]
+- [`weight_gain`][cptmarl.cpt.weight_gain], [`weight_loss`][cptmarl.cpt.weight_loss] (and the
+families [`tk_weight`][cptmarl.cpt.tk_weight],
+  [`prelec_weight`][cptmarl.cpt.prelec_weight], [`pwl_weight`][cptmarl.cpt.pwl_weight], and the
+  two-parameter [`llo_weight`][cptmarl.cpt.llo_weight],
+  [`prelec2_weight`][cptmarl.cpt.prelec2_weight])
+- [`cpt_value`][cptmarl.cpt.cpt_value], [`decision_weights`][cptmarl.cpt.decision_weights],
+[`certainty_equivalent`][cptmarl.cpt.certainty_equivalent] (exact, float64),
+  [`cpt_value_batched`][cptmarl.cpt.cpt_value_batched] (exact, many lotteries at once)
+- [`cpt_estimate`][cptmarl.cpt.cpt_estimate],
+[`cpt_estimate_parts`][cptmarl.cpt.cpt_estimate_parts] (batch estimator from samples)
 
 See docs/cpt.md for the formulas and conventions.
 """

@@ -10,11 +10,13 @@ This is the quantile estimator of Prashanth et al. (2016) and what the paper's Â
 
 (``ref = params.ref``, default 0: samples ``>= ref`` are gains).
 
-Cost: one sort along the sample dim (:func:`cptmarl.cpt.sorting.sort_last`) plus elementwise
+Cost: one sort along the sample dim
+([`cptmarl.cpt.sorting.sort_last`][cptmarl.cpt.sorting.sort_last]) plus elementwise
 work; the weighting functions are evaluated once per row on the ``n+1`` grid probabilities
 ``k/n`` (once in total, and cached, when the weighting parameters are Python floats). Tied
 samples get different per-position weights whose sum is the tie's decision weight, so the
-result equals the exact CPT value of the empirical lottery (:func:`cptmarl.cpt.cpt_value`).
+result equals the exact CPT value of the empirical lottery
+([`cptmarl.cpt.cpt_value`][cptmarl.cpt.cpt_value]).
 """
 
 from __future__ import annotations
@@ -158,7 +160,7 @@ def _grid_weights(
 def _cached_grid_weights(
     B: int, params: CPTParams, dtype: torch.dtype, device: torch.device
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
-    """``(wg, wl, lam * wl)`` of :func:`_grid_weights` for ``n = B``; cached when the weighting
+    """``(wg, wl, lam * wl)`` of ``_grid_weights`` for ``n = B``; cached when the weighting
     parameters are floats (the third item is ``None`` when ``lam`` is a tensor)."""
     lam = params.lam
     lam_key = None if isinstance(lam, torch.Tensor) else lam
@@ -272,7 +274,8 @@ def _weighted_sum(
     wl_lam: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """``sum_i u(xs_i) * (wg_i if xs_i >= 0 else wl_i)`` along the last dim, with ``lam`` folded
-    into the loss weights (same formula as :func:`cptmarl.cpt.utility`, fewer kernels)."""
+    into the loss weights (same formula as ``cptmarl.cpt.utility``, fewer
+    kernels)."""
     a, b = params.alpha, params.beta
     # 0-d constant tensors (cached per dtype/device): comparing or multiplying with a Python
     # scalar costs an extra dtype-conversion kernel per call on CPU.
@@ -308,19 +311,22 @@ def cpt_estimate(
     Args:
         samples: ``[..., B, ...]`` real outcomes (float32 or float64, any device); the ``B``
             samples of each row lie along ``dim``; all other dims are batch dims.
-        params: :class:`CPTParams`. Float fields apply to every row. Tensor fields broadcast
+        params: [`CPTParams`][cptmarl.cpt.CPTParams]. Float fields apply to every row. Tensor
+            fields broadcast
             against ``samples`` in its own layout and must have size 1 along ``dim``: for
             samples ``[G, B]`` (``dim=-1``) a field of shape ``[G, 1]`` gives row ``g`` its own
-            parameter (see :func:`cptmarl.cpt.stack_params`); a field with more dims than the
+            parameter (see [`cptmarl.cpt.stack_params`][cptmarl.cpt.stack_params]); a field with
+            more dims than the
             samples adds leading batch dims.
         dim: the sample dim.
         mask: optional bool tensor of the samples' shape: ``True`` = keep. Each row's value is
             that of the empirical distribution of its kept samples only (``n`` = the row's
             count of ``True``; masked-out entries get zero decision weight and zero gradient,
             and may hold anything, even nan). A row with no kept sample gives 0.0.
-        check_finite: raise :class:`UserError` if a kept sample is nan/inf (or the value
+        check_finite: raise ``UserError`` if a kept sample is
+            nan/inf (or the value
             overflows); costs one device sync on the result; ``False`` skips it.
-        eps: the utility's linear region (see :func:`cptmarl.cpt.utility`).
+        eps: the utility's linear region (see ``cptmarl.cpt.utility``).
         min_count: rows with fewer (kept) samples than this give 0.0, the neutral value
             (e.g. "too few terminal rows in the batch"). Default 1.
 
@@ -350,7 +356,8 @@ def cpt_estimate_parts(
     eps: float = UTILITY_EPS,
     min_count: int = 1,
 ) -> CPTEstimate:
-    """:func:`cpt_estimate` split into gains and losses: ``CPTEstimate(value, c_plus, c_minus)``
+    """[`cpt_estimate`][cptmarl.cpt.estimator.cpt_estimate] split into gains and losses:
+    ``CPTEstimate(value, c_plus, c_minus)``
     with ``value = c_plus - c_minus`` and ``c_plus, c_minus >= 0``; same arguments and shapes."""
     xs, wg, wl, _, params, nonempty = _prepare(samples, params, dim, mask, min_count)
     u = utility(xs, params, eps=eps)

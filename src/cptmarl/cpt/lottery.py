@@ -121,7 +121,7 @@ def _sorted_decision_weights(
     q: torch.Tensor, gain: torch.Tensor, params: CPTParams
 ) -> torch.Tensor:
     """Decision weights ``[..., m]`` of outcomes sorted along the last dim (see
-    :func:`_rank_probs`): ``w+(P(X >= x_i)) - w+(P(X > x_i))`` for gains and
+    ``_rank_probs``): ``w+(P(X >= x_i)) - w+(P(X > x_i))`` for gains and
     ``w-(P(X <= x_i)) - w-(P(X < x_i))`` for losses.
 
     ``P(X > x_i) = P(X >= x_{i+1})`` and ``P(X < x_i) = P(X <= x_{i-1})``, and ``w(0) = 0``
@@ -145,7 +145,8 @@ def decision_weights(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -
         params: one parameter set (fields floats or one-element tensors).
 
     Returns:
-        :class:`DecisionWeights` ``(outcomes [k], weights [k])`` for the ``k`` distinct outcomes
+        [`DecisionWeights`][cptmarl.cpt.lottery.DecisionWeights] ``(outcomes [k], weights [k])``
+        for the ``k`` distinct outcomes
         in increasing order. Gains' weights sum to ``w+(P(X >= ref))`` and losses' to
         ``w-(P(X < ref))``; they need not sum to 1.
 
@@ -160,7 +161,8 @@ def decision_weights(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -
 
 
 def cpt_value_tensor(outcomes: ArrayLike, probs: ArrayLike, params: CPTParams) -> torch.Tensor:
-    """:func:`cpt_value` as a 0-d float64 tensor (differentiable in tensor parameters)."""
+    """[`cpt_value`][cptmarl.cpt.lottery.cpt_value] as a 0-d float64 tensor (differentiable in
+    tensor parameters)."""
     params = _scalar_params(params)
     x, q = _validate_lottery(outcomes, probs)
     ux, uq = _merge(x, q)
@@ -191,23 +193,27 @@ def certainty_equivalent(outcomes: ArrayLike, probs: ArrayLike, params: CPTParam
 def cpt_value_batched(
     outcomes: torch.Tensor, probs: torch.Tensor, params: CPTParams, *, eps: float = UTILITY_EPS
 ) -> torch.Tensor:
-    """Exact CPT values of many discrete lotteries at once (batched :func:`cpt_value_tensor`).
+    """Exact CPT values of many discrete lotteries at once (batched
+    [`cpt_value_tensor`][cptmarl.cpt.lottery.cpt_value_tensor]).
 
     Args:
         outcomes: ``[..., m]`` outcomes of each lottery (last dim), any order, ties allowed.
         probs: ``[..., m]`` their probabilities (broadcast against ``outcomes``); each row must
             be >= 0 and sum to 1 (not checked here: this is the fast path, e.g. for a grid search
-            over bids; use :func:`cpt_value` for checked single lotteries).
-        params: :class:`CPTParams`; tensor fields broadcast against ``[..., 1]`` (size 1 on the
+            over bids; use [`cpt_value`][cptmarl.cpt.lottery.cpt_value] for checked single
+            lotteries).
+        params: [`CPTParams`][cptmarl.cpt.CPTParams]; tensor fields broadcast against ``[..., 1]``
+            (size 1 on the
             outcome dim), e.g. ``[G, 1]`` for outcomes ``[G, m]``.
-        eps: the utility's linear region (see :func:`cptmarl.cpt.utility`).
+        eps: the utility's linear region (see ``cptmarl.cpt.utility``).
 
     Returns:
         ``C`` of shape ``broadcast(outcomes, probs, params)[:-1]``, the dtype of the inputs;
         differentiable in the outcomes, the probabilities and every tensor parameter.
 
     The outcomes are sorted along the last dim; tied outcomes get per-position weights that add
-    up to the tie's decision weight (the telescoping sums of :func:`decision_weights`), so no
+    up to the tie's decision weight (the telescoping sums of
+    [`decision_weights`][cptmarl.cpt.lottery.decision_weights]), so no
     merging is needed.
     """
     x = torch.as_tensor(outcomes)

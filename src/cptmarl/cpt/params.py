@@ -1,6 +1,6 @@
 """CPT parameters: the utility's curvature and loss aversion, and the probability weighting.
 
-A [`CPTParams`][cptmarl.cpt.params.CPTParams] holds ``alpha`` (curvature of gains), ``beta``
+A [`CPTParams`][cptmarl.cpt.CPTParams] holds ``alpha`` (curvature of gains), ``beta``
 (curvature of losses), ``lam`` (loss aversion), ``gamma`` and ``delta`` (the weighting
 parameters of gains and of losses), ``ref`` (the reference point: an outcome ``x`` is a gain
 when ``x >= ref`` and is valued ``u(x - ref)``; default 0) and ``weighting``, the family of the
@@ -53,7 +53,7 @@ from cptmarl.errors import UserError
 #: Smallest Tversky–Kahneman parameter for which ``w`` is monotone (w' >= 0 on [0, 1]).
 TK_MIN_GAMMA = 0.2792042470149142
 
-#: The weighting families :class:`CPTParams` accepts.
+#: The weighting families [`CPTParams`][cptmarl.cpt.CPTParams] accepts.
 WEIGHTINGS = ("tk", "prelec", "identity", "pwl", "llo", "prelec2")
 
 #: The two-parameter families (curvature ``gamma``/``delta`` and an elevation per domain).
@@ -364,7 +364,8 @@ PRESETS: dict[str, CPTParams] = {
 
 
 def get_preset(name: str) -> CPTParams:
-    """Look up a preset by name; a :class:`UserError` lists the known names otherwise."""
+    """Look up a preset by name; a ``UserError`` lists the known
+    names otherwise."""
     try:
         return PRESETS[name]
     except KeyError:
@@ -382,7 +383,8 @@ def stack_params(
     """Stack ``G`` parameter sets into one whose fields are tensors of shape ``[G, 1]``.
 
     Args:
-        params: ``G`` :class:`CPTParams` with the same ``weighting`` (and, for ``"pwl"``, the
+        params: ``G`` [`CPTParams`][cptmarl.cpt.CPTParams] with the same ``weighting`` (and, for
+            ``"pwl"``, the
             same lists). Their fields may be floats or one-element tensors (gradients flow).
         trailing_dims: number of size-1 dims appended after ``G`` (default 1: ``[G, 1]``
             broadcasts against samples ``[G, B]``; use 2 for samples ``[G, A, B]`` and so on).
@@ -390,7 +392,8 @@ def stack_params(
         device: tensor device.
 
     Returns:
-        A :class:`CPTParams` with tensor fields of shape ``[G] + [1] * trailing_dims``; ``ref``
+        A [`CPTParams`][cptmarl.cpt.CPTParams] with tensor fields of shape ``[G] + [1] *
+        trailing_dims``; ``ref``
         stays the float 0.0 when every set's ``ref`` is the float 0.0 (nothing to shift).
     """
     if len(params) == 0:

@@ -2,7 +2,8 @@
 
 Why: torch's CPU sort of many short rows (the 64 atoms of each of a batch's quantile
 distributions) costs about 4x numpy's argsort (measured in benchmarks/results/learner.md), and
-every distributional update sorts twice. :func:`sort_last` takes the order from numpy on the
+every distributional update sorts twice. [`sort_last`][cptmarl.cpt.sorting.sort_last] takes the
+order from numpy on the
 CPU (torch's ``argsort`` elsewhere) and gathers the values with torch, so gradients flow
 through the gather as they would through ``torch.sort``. The order is a custom op with a fake
 implementation, so that a compiled update calls it as one external kernel.

@@ -1,9 +1,12 @@
 """The CPT value function (utility) ``u`` and its inverse.
 
 ``u(x) = x^alpha`` for ``x >= 0`` and ``u(x) = -lam * (-x)^beta`` for ``x < 0`` (losses keep
-their negative sign). With a reference point ``ref`` (:class:`CPTParams` field, default 0) an
-outcome ``x`` is valued ``u(x - ref)``: :func:`utility` returns ``u(x - ref)`` and
-:func:`inverse_utility` its inverse ``ref + u^{-1}(v)``; below, ``x`` stands for ``x - ref``.
+their negative sign). With a reference point ``ref`` ([`CPTParams`][cptmarl.cpt.CPTParams] field,
+default 0) an
+outcome ``x`` is valued ``u(x - ref)``: [`utility`][cptmarl.cpt.utility.utility] returns ``u(x -
+ref)`` and
+[`inverse_utility`][cptmarl.cpt.utility.inverse_utility] its inverse ``ref + u^{-1}(v)``; below,
+``x`` stands for ``x - ref``.
 
 The derivative of ``x^alpha`` is infinite at 0 when ``alpha < 1``; to keep gradients finite
 everywhere, ``u`` is evaluated as
@@ -50,7 +53,7 @@ def utility(x: torch.Tensor, params: CPTParams, *, eps: float = UTILITY_EPS) -> 
 
     Args:
         x: outcomes, any shape ``[...]``, floating point.
-        params: :class:`CPTParams`; tensor fields must broadcast against ``x``.
+        params: [`CPTParams`][cptmarl.cpt.CPTParams]; tensor fields must broadcast against ``x``.
         eps: magnitude below which ``u`` is linear (keeps ``du/dx`` finite at ``x = ref``).
 
     Returns:
@@ -78,7 +81,8 @@ def utility(x: torch.Tensor, params: CPTParams, *, eps: float = UTILITY_EPS) -> 
 
 
 def inverse_utility(v: torch.Tensor, params: CPTParams) -> torch.Tensor:
-    """Elementwise inverse of :func:`utility`: ``ref + v^(1/alpha)`` for ``v >= 0``,
+    """Elementwise inverse of [`utility`][cptmarl.cpt.utility.utility]: ``ref + v^(1/alpha)`` for
+    ``v >= 0``,
     ``ref - (-v/lam)^(1/beta)`` else.
 
     Used for certainty equivalents. Args: ``v`` any shape; returns the same shape.

@@ -187,7 +187,7 @@ def weight_gain(p: torch.Tensor, params: CPTParams) -> torch.Tensor:
 
     Args:
         p: probabilities, shape ``[...]``.
-        params: [`CPTParams`][cptmarl.cpt.params.CPTParams]; tensor fields broadcast
+        params: [`CPTParams`][cptmarl.cpt.CPTParams]; tensor fields broadcast
             against ``p``.
 
     Returns:

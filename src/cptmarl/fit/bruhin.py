@@ -35,7 +35,8 @@ CITATION = (
 
 
 def bruhin_files(path: str | Path) -> list[Path]:
-    """The files ``--data`` names: the file itself, or those of :data:`FILES` in a folder."""
+    """The files ``--data`` names: the file itself, or those of [`FILES`][cptmarl.fit.bruhin.FILES]
+    in a folder."""
     path = Path(path)
     if path.is_dir():
         found = [path / name for name in FILES if (path / name).is_file()]

@@ -9,10 +9,13 @@ Two kinds of data (see docs/fit.md for the file formats):
     Each row is a pair of lotteries A and B and how often B was chosen: a rate in [0, 1] and the
     number of choices behind it (``trials``; 1 when unknown).
 
-Readers: :func:`tk92_table3` (built in), :func:`read_ce_csv`, :func:`read_choice_csv`,
-:func:`read_choices13k` (Peterson et al. 2021), and :func:`load_data`, which picks one from the
+Readers: [`tk92_table3`][cptmarl.fit.data.tk92_table3] (built in),
+[`read_ce_csv`][cptmarl.fit.data.read_ce_csv],
+[`read_choice_csv`][cptmarl.fit.data.read_choice_csv],
+[`read_choices13k`][cptmarl.fit.data.read_choices13k] (Peterson et al. 2021), and
+[`load_data`][cptmarl.fit.data.load_data], which picks one from the
 command line's ``--data``/``--kind``/``--format``. Every problem with a file is a one-line
-:class:`~cptmarl.errors.UserError` naming the file, the line and the value.
+[`UserError`][cptmarl.errors.UserError] naming the file, the line and the value.
 
 Lotteries are stored padded to a common width ``m``: outcomes ``[N, m]`` and probabilities
 ``[N, m]`` (float64), the padding being copies of the row's first outcome with probability 0
@@ -154,7 +157,7 @@ def check_lottery(outcomes: list[float], probs: list[float], where: str) -> list
     Raises:
         UserError: naming ``where`` and the problem: no outcomes, lengths that differ, a
             non-finite outcome, a probability that is NaN or negative, or probabilities that do
-            not sum to 1 within :data:`PROB_SUM_TOL`.
+            not sum to 1 within [`PROB_SUM_TOL`][cptmarl.fit.data.PROB_SUM_TOL].
     """
     if not outcomes:
         raise UserError(f"{where}: a lottery needs at least one outcome")
@@ -303,7 +306,8 @@ def read_choice_csv(path: str | Path) -> FitData:
     Columns: ``a_outcomes``, ``a_probs``, ``b_outcomes``, ``b_probs`` (``;``-separated lists),
     and either ``b_rate`` (the rate of choosing B, in [0, 1]; with an optional ``n``, the
     number of choices behind it, default 1) or ``b_count`` and ``n`` (B chosen ``b_count``
-    times out of ``n``). Optional ``problem`` and ``subject`` as for :func:`read_ce_csv`.
+    times out of ``n``). Optional ``problem`` and ``subject`` as for
+    [`read_ce_csv`][cptmarl.fit.data.read_ce_csv].
     """
     path = Path(path)
     rows = _read_table(path, CHOICE_COLUMNS, "choice data")
@@ -354,7 +358,8 @@ def read_choice_csv(path: str | Path) -> FitData:
 
 
 def tk92_table3() -> FitData:
-    """Tversky & Kahneman (1992) Table 3 as ``ce`` data (56 rows; see :mod:`cptmarl.fit.tk92`).
+    """Tversky & Kahneman (1992) Table 3 as ``ce`` data (56 rows; see
+    ``cptmarl.fit.tk92``).
 
     Each prospect is its own problem; the ``inputs`` keep the table's columns.
     """
@@ -491,7 +496,8 @@ def load_data(
         fmt: ``"csv"``, ``"choices13k"`` or ``"bruhin2010"`` (a file of Bruhin et al. 2010,
             or a folder of them: [`read_bruhin2010`][cptmarl.fit.bruhin.read_bruhin2010]);
             None: ``choices13k`` for a folder holding its two files, ``csv`` otherwise.
-        all_problems: Choices13k only: keep every row (see :func:`read_choices13k`).
+        all_problems: Choices13k only: keep every row (see
+            [`read_choices13k`][cptmarl.fit.data.read_choices13k]).
 
     Raises:
         UserError: an unknown kind or format, a kind the data is not, or any problem the

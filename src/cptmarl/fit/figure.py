@@ -28,7 +28,7 @@ def fit_figure(result) -> bytes:
     ``u(x)`` over the data's outcomes, and the fitted ``w+(p)``, ``w-(p)``.
 
     Args:
-        result: a :class:`~cptmarl.fit.fitting.FitResult`.
+        result: a [`FitResult`][cptmarl.fit.fitting.FitResult].
     """
     from matplotlib.figure import Figure
 
@@ -99,7 +99,7 @@ def recovery_figure(recovery) -> bytes:
     """One panel per parameter: refitted against true values, with the identity line.
 
     Args:
-        recovery: a :class:`~cptmarl.fit.fitting.RecoveryResult`.
+        recovery: a [`RecoveryResult`][cptmarl.fit.fitting.RecoveryResult].
     """
     from matplotlib.figure import Figure
 

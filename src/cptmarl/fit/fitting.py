@@ -47,19 +47,19 @@ TRADEOFF_CORRELATION = 0.9
 
 @dataclass
 class FitResult:
-    """A fit (:func:`fit`).
+    """A fit ([`fit`][cptmarl.fit.fitting.fit]).
 
     Attributes:
         spec, loss: what was fitted, and with which loss.
         data: all rows; ``train_index``/``test_index`` the split (long tensors).
         names: the fitted parameters (natural, in order).
         estimates: every parameter's value (fitted, fixed or held), by name; pwl knots by name.
-        params: the fitted CPT parameters (a validated, plain :class:`~cptmarl.cpt.CPTParams`).
+        params: the fitted CPT parameters (a validated, plain [`CPTParams`][cptmarl.cpt.CPTParams]).
         phi: the choice rule's sensitivity (choice data), else None.
         predicted: ``[N]`` the prediction of every row: CE (money) or P(B).
         metrics: ``train_mse``, ``test_mse`` (None without a test set), ``n_train``,
             ``n_test``, ``train_loss``, ``wall_s`` (the fit without the bootstrap), ...
-        identifiability: :class:`Identifiability`.
+        identifiability: ``Identifiability``.
         bootstrap: ``[B, k]`` refitted parameters of the resamples (empty without bootstrap).
         ci95: name -> ``[lo, hi]``, the percentile interval of the bootstrap.
     """
@@ -108,11 +108,12 @@ def fit(
     """Fit ``spec`` to ``data``.
 
     Args:
-        data: the rows (:mod:`cptmarl.fit.data`).
-        spec: the model (:class:`~cptmarl.fit.models.ModelSpec`).
+        data: the rows (``cptmarl.fit.data``).
+        spec: the model ([`ModelSpec`][cptmarl.fit.models.ModelSpec]).
         loss: see the module docstring (default: ``sse`` for CEs, ``binomial`` for choices).
         test_fraction, seed: hold out this share of the problems (whole problems), drawn with
-            ``seed`` (:func:`~cptmarl.fit.data.split_by_problem`); the fit sees the rest.
+            ``seed`` ([`split_by_problem`][cptmarl.fit.data.split_by_problem]); the fit sees the
+            rest.
         starts: optimiser starts (the first at linear utility and weighting, the others around
             it); the best is kept.
         bootstrap: number of resamples for the 95% percentile CIs: rows drawn with replacement
@@ -122,7 +123,8 @@ def fit(
         progress: called with a short message between stages (the CLI prints them).
 
     Returns:
-        :class:`FitResult`. Parameters the data cannot identify (:func:`structural_check`)
+        [`FitResult`][cptmarl.fit.fitting.FitResult]. Parameters the data cannot identify
+        (``structural_check``)
         are held at TK92's medians and named in ``identifiability.not_identified``.
     """
     loss = check_loss(data.kind, loss)

@@ -74,7 +74,7 @@ def domains(data: FitData, ref: float) -> tuple[bool, bool, bool]:
 
 def structural_check(spec: ModelSpec, data: FitData) -> dict[str, str]:
     """Parameters these data cannot identify, each with the reason (they are then held at
-    :data:`~cptmarl.fit.models.DEFAULTS`, TK92's medians).
+    [`DEFAULTS`][cptmarl.fit.models.DEFAULTS], TK92's medians).
 
     First by the data's domains (lambda from CEs that are all gains or all losses; the loss
     parameters without losses, ...), then numerically: at a generic point (TK92's medians) a
@@ -144,7 +144,7 @@ def structural_check(spec: ModelSpec, data: FitData) -> dict[str, str]:
 
 @dataclass
 class Identifiability:
-    """What the data pin down (see :func:`fit`)."""
+    """What the data pin down (see [`fit`][cptmarl.fit.fit])."""
 
     #: parameter -> why the data cannot identify it (held at TK92's median).
     not_identified: dict[str, str]

@@ -19,7 +19,7 @@ same batched Levenberg-Marquardt as the least-squares fits
 sum of squares with weights ``1 / (sigma_g^2 range_r^2)`` at the current sigmas, whose
 Gauss-Newton matrix is the step's model; a step is kept only if the profile ``nll`` itself falls.
 The objective reported is ``nll`` per certainty equivalent. Each sigma is floored at
-[`SIGMA_FLOOR`][cptmarl.fit.likelihood.SIGMA_FLOOR] (a group fitted exactly would otherwise
+``SIGMA_FLOOR`` (a group fitted exactly would otherwise
 send the likelihood to infinity).
 """
 

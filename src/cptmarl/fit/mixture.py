@@ -67,7 +67,7 @@ MIN_SHARE = 1e-8
 
 @dataclass
 class MixtureResult:
-    """A fitted mixture (:func:`fit_mixture`).
+    """A fitted mixture ([`fit_mixture`][cptmarl.fit.mixture.fit_mixture]).
 
     Attributes:
         spec: the model each type follows; ``names`` its fitted parameters.

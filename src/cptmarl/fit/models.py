@@ -1,21 +1,26 @@
 """What a fit predicts, from parameters kept valid by construction.
 
-A :class:`ModelSpec` says which model is fitted (``cpt``, ``eu`` or ``ev``), with which
+A [`ModelSpec`][cptmarl.fit.models.ModelSpec] says which model is fitted (``cpt``, ``eu`` or
+``ev``), with which
 weighting, and which parameters are free, fixed or tied. The optimiser works on an
 unconstrained vector ``z`` ``[S, k]`` (``S`` parameter sets at once: starts, bootstrap
-resamples, recovery draws); :meth:`ModelSpec.natural` maps it to the natural parameters, each
-inside its bounds (:data:`BOUNDS`), so every set the optimiser tries is a valid
-:class:`~cptmarl.cpt.CPTParams` (e.g. TK weighting keeps ``gamma >= 0.2792``):
+resamples, recovery draws); [`ModelSpec.natural`][cptmarl.fit.models.ModelSpec.natural] maps it to
+the natural parameters, each
+inside its bounds ([`BOUNDS`][cptmarl.fit.models.BOUNDS]), so every set the optimiser tries is a
+valid
+[`CPTParams`][cptmarl.cpt.CPTParams] (e.g. TK weighting keeps ``gamma >= 0.2792``):
 
 * bounded parameters: ``lo + (hi - lo) * sigmoid(z)``; ``lam`` and ``phi`` on a log scale;
 * ``pwl`` weighting: a continuous piecewise-linear ``w`` with knots at ``0, 1/n, ..., 1``
   whose increments are ``softmax([0, z_1, ..., z_{n-1}])`` (positive, summing to 1: ``w`` is
   increasing from 0 to 1).
 
-Predictions (:func:`predict`) use the exact CPT values of :func:`cptmarl.cpt.cpt_value_batched`
+Predictions ([`predict`][cptmarl.fit.models.predict]) use the exact CPT values of
+[`cptmarl.cpt.cpt_value_batched`][cptmarl.cpt.cpt_value_batched]
 for all rows and sets at once (parameters ``[S, 1, 1]`` against lotteries ``[N, m]``):
 
-* ``ce``: ``CE = ref + u^{-1}(V)`` (:func:`cptmarl.cpt.inverse_utility`), money units;
+* ``ce``: ``CE = ref + u^{-1}(V)`` ([`cptmarl.cpt.inverse_utility`][cptmarl.cpt.inverse_utility]),
+money units;
 * ``choice``: the logit ``eta = phi * (V(B) - V(A))`` of choosing B (``P(B) = sigmoid(eta)``).
 
 A ``pwl`` weighting is linear in its knot increments, and CPT's decision weights are linear in
@@ -65,7 +70,7 @@ SCALAR_NAMES = (
     "phi",
 )
 #: Natural-scale bounds ``(lo, hi, scale)`` of the fitted parameters (``gamma``/``delta``
-#: depend on the weighting: :func:`bounds`).
+#: depend on the weighting: [`bounds`][cptmarl.fit.models.bounds]).
 BOUNDS: dict[str, tuple[float, float, str]] = {
     "alpha": (0.05, 2.0, "linear"),
     "beta": (0.05, 2.0, "linear"),
@@ -186,7 +191,7 @@ class ModelSpec:
     # ------------------------------------------------------------------ structure
     @property
     def cpt_weighting(self) -> str:
-        """The :class:`CPTParams` weighting family the predictions use."""
+        """The [`CPTParams`][cptmarl.cpt.CPTParams] weighting family the predictions use."""
         return "identity" if self.model != "cpt" else self.weighting
 
     @property
@@ -257,10 +262,10 @@ class ModelSpec:
         self, z: torch.Tensor, extra_held: Mapping[str, float] | None = None
     ) -> dict[str, torch.Tensor]:
         """Natural parameters from the unconstrained ``z`` ``[..., k]`` (``[S, k]``, or
-        ``[S, N, k]`` for one copy per row, see :func:`predict`).
+        ``[S, N, k]`` for one copy per row, see [`predict`][cptmarl.fit.models.predict]).
 
         Returns:
-            Every scalar of :attr:`scalar_names` as ``[...]`` (held ones as constants, ``beta``
+            Every scalar of ``scalar_names`` as ``[...]`` (held ones as constants, ``beta``
             of ``eu`` equal to ``alpha``), and for ``pwl`` the knot values ``"w+"``, ``"w-"``
             ``[..., n + 1]`` (0 first, 1 last).
         """
@@ -289,7 +294,7 @@ class ModelSpec:
     def to_z(
         self, values: Mapping[str, torch.Tensor], extra_held: Mapping[str, float] | None = None
     ) -> torch.Tensor:
-        """The inverse of :meth:`natural`: ``z`` ``[S, k]`` from natural values (each ``[S]``;
+        """The inverse of ``natural``: ``z`` ``[S, k]`` from natural values (each ``[S]``;
         pwl knots ``[S, n + 1]``), clamped just inside the bounds."""
         cols = []
         for name in self.free_scalars(extra_held):
@@ -322,8 +327,10 @@ class ModelSpec:
 
     # ------------------------------------------------------------------ CPT objects
     def cpt_params(self, nat: Mapping[str, torch.Tensor], trailing: int) -> CPTParams:
-        """The :class:`CPTParams` of the sets ``nat`` holds (each field ``[...]``), fields
-        ``[...] + [1] * trailing`` (pwl: the knots are not in it; see :func:`lottery_values`)."""
+        """The [`CPTParams`][cptmarl.cpt.CPTParams] of the sets ``nat`` holds (each field
+        ``[...]``), fields
+        ``[...] + [1] * trailing`` (pwl: the knots are not in it; see
+        ``lottery_values``)."""
 
         def shape(t: torch.Tensor) -> torch.Tensor:
             return t.reshape(*t.shape, *([1] * trailing))
@@ -348,7 +355,7 @@ class ModelSpec:
         )
 
     def pwl_list(self, knot_values: list[float]) -> tuple[float, ...]:
-        """The ``L`` list (:mod:`cptmarl.cpt.params`) of the pwl weighting through
+        """The ``L`` list (``cptmarl.cpt.params``) of the pwl weighting through
         ``(k / n, knot_values[k])``."""
         t = self.knots.tolist()
         slopes, intercepts = [], []
@@ -362,7 +369,8 @@ class ModelSpec:
         return tuple(out + t[1:-1])
 
     def result_params(self, nat: Mapping[str, torch.Tensor], index: int = 0) -> CPTParams:
-        """Set ``index`` as a validated, plain :class:`CPTParams` (floats), for profiles."""
+        """Set ``index`` as a validated, plain [`CPTParams`][cptmarl.cpt.CPTParams] (floats), for
+        profiles."""
         vals = {k: float(nat[k][index]) for k in ("alpha", "beta", "lam")}
         extra: dict = {}
         if self.cpt_weighting in CURVED:
@@ -408,7 +416,7 @@ def lottery_values(
     """Exact CPT values ``[S, N]`` of ``N`` lotteries under ``S`` parameter sets (``nat``
     fields ``[S]``). ``per_row``: the fields are ``[S, N]``, one copy of set ``s`` per row, so
     that one backward pass of the summed values gives every row's own derivatives (the
-    Jacobian, see :func:`cptmarl.fit.fitting.jacobian`).
+    Jacobian, see [`cptmarl.fit.fitting.jacobian`][cptmarl.fit.fitting.jacobian]).
     """
     params = spec.cpt_params(nat, trailing=1 if per_row else 2)
     x, q = lotteries.outcomes, lotteries.probs
@@ -439,7 +447,7 @@ def predict(
 ) -> torch.Tensor:
     """``[S, N]`` predictions: certainty equivalents (``ce``, money units) or the logit
     ``eta = phi * (V(B) - V(A))`` of choosing B (``choice``). ``per_row``: see
-    :func:`lottery_values`."""
+    ``lottery_values``."""
     v_a = lottery_values(spec, nat, data.a, per_row=per_row)
     if data.kind == "ce":
         return inverse_utility(v_a, spec.cpt_params(nat, trailing=0 if per_row else 1))

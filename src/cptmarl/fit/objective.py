@@ -206,7 +206,8 @@ def start_values(spec: ModelSpec, data: FitData, held: Mapping[str, float]) -> d
 
 
 def random_starts(spec, data, held, starts: int, seed: int) -> torch.Tensor:
-    """``[starts, k]``: the first start (:func:`start_values`) and random ones around it."""
+    """``[starts, k]``: the first start ([`start_values`][cptmarl.fit.objective.start_values]) and
+    random ones around it."""
     z0 = spec.to_z(start_values(spec, data, held), held)
     gen = torch.Generator().manual_seed(int(seed) + 7919)
     noise = torch.randn(starts - 1, z0.shape[1], generator=gen, dtype=F64)

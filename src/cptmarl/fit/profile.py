@@ -9,7 +9,7 @@ The file is a JSON object::
      "kind", "model", "loss", "data", "citation", "fitted", "fixed", "not_identified", "ci95"}
 
 Only ``format``, ``version`` and ``params`` are read back; ``params`` holds the fields of
-:class:`~cptmarl.cpt.CPTParams` (``pwl_gain``/``pwl_loss`` for the pwl weighting).
+[`CPTParams`][cptmarl.cpt.CPTParams] (``pwl_gain``/``pwl_loss`` for the pwl weighting).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ VERSION = 1
 
 
 def params_record(result: Any) -> dict[str, Any]:
-    """The ``params.json`` object of a :class:`~cptmarl.fit.fitting.FitResult`."""
+    """The ``params.json`` object of a [`FitResult`][cptmarl.fit.fitting.FitResult]."""
     spec = result.spec
     params = result.params.to_dict()
     if params.get("pwl_gain") is None:

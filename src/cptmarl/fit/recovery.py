@@ -30,7 +30,7 @@ RECOVERY_RANGES = {
 
 @dataclass
 class RecoveryResult:
-    """Parameter recovery (:func:`recover`).
+    """Parameter recovery ([`recover`][cptmarl.fit.recovery.recover]).
 
     Attributes:
         names: the recovered parameters.
@@ -68,7 +68,8 @@ def recover(
 
     The design is every row's lotteries (and, for choices, its number of choices). The true
     parameters of each of ``draws`` data sets are drawn uniformly from
-    :data:`RECOVERY_RANGES` (``phi``: 0.5-2 times the phi fitted to the real data, log-uniform),
+    ``RECOVERY_RANGES`` (``phi``: 0.5-2 times the phi fitted
+    to the real data, log-uniform),
     except those ``truth`` pins. Choices are drawn binomially (``trials`` per row, rounded);
     CEs are the true CE plus Gaussian noise of ``noise_sd`` (default: the residual RMSE of the
     fit to the real data). Each simulated set is refitted from ``starts`` starts that do not

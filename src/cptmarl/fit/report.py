@@ -1,5 +1,5 @@
 """The text outputs of a fit: ``report.md``, ``fit.csv`` rows, ``metrics.json`` and the lines the
-CLI prints. Pure functions of a :class:`~cptmarl.fit.fitting.FitResult` (no files here)."""
+CLI prints. Pure functions of a [`FitResult`][cptmarl.fit.fitting.FitResult] (no files here)."""
 
 from __future__ import annotations
 
@@ -78,7 +78,7 @@ def summary_lines(result) -> list[str]:
 
 def metrics_record(result) -> dict[str, Any]:
     """``metrics.json``: ``train_mse``, ``test_mse``, ``n_train``, ``n_test``, ``wall_s`` first,
-    then the rest of :attr:`FitResult.metrics`."""
+    then the rest of [`FitResult.metrics`][cptmarl.fit.FitResult.metrics]."""
     m = dict(result.metrics)
     first = {k: m.pop(k) for k in ("train_mse", "test_mse", "n_train", "n_test", "wall_s")}
     return {**first, **m, "data": result.data.source}

@@ -10,7 +10,7 @@ Intervals are Wald intervals, ``estimate +- 1.96 se`` from the subject's Fisher 
 (``sum_r J_r J_r^T / (sigma^2 range_r^2)`` at the optimum; a subject's 40-50 CEs make a
 bootstrap of its rows noisy). A subject is flagged, not dropped, when the data do not pin its
 parameters down: a domain without rows, an information matrix that is singular or has a
-condition number above [`MAX_CONDITION`][cptmarl.fit.subjects.MAX_CONDITION], a parameter at
+condition number above ``MAX_CONDITION``, a parameter at
 a bound, or an interval wider than the parameter's whole range.
 """
 
@@ -45,7 +45,7 @@ Z95 = 1.959963984540054
 
 @dataclass
 class SubjectFits:
-    """Per-subject fits (:func:`fit_subjects`).
+    """Per-subject fits ([`fit_subjects`][cptmarl.fit.subjects.fit_subjects]).
 
     Attributes:
         names: the fitted parameters (the same for every subject).
