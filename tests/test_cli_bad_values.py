@@ -127,6 +127,7 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
             "--threads": ["0", HUGE],
             "--starts": ["0", HUGE],
             "--pwl-segments": ["0", "21"],
+            "--where": ["female==0", "x", "a=b", "==1", "a==", ""],
         }.items()
     },
     (("fit",), "--test-fraction"): ["1", "-0.1", "abc", "nan", "1/0"],

@@ -10,19 +10,16 @@ Examples::
     cptmarl fit --format bruhin2010 --data ../shared/data/bruhin2010 --where female==0 \\
         --weighting llo --errors per-subject --mixture 3 --restarts 10 --out runs/fit-mix
 
-Everything is computed before anything is written; the files of ``--out`` then appear
-together (a new folder is renamed into place; in an existing one each file is replaced
-atomically). See docs/fit.md.
+This module parses the options and prints; [`cptmarl.fit.run`][cptmarl.fit.run] fits and
+writes the files (all computed first, then written together). See docs/fit.md.
 """
 
 from __future__ import annotations
 
 import argparse
-import math
 from fractions import Fraction
 
 from cptmarl.commands.arguments import directory_path, whole_number
-from cptmarl.errors import UserError
 
 KINDS = ("ce", "choice")
 FORMATS = ("csv", "choices13k", "bruhin2010")
@@ -30,6 +27,40 @@ MODELS = ("cpt", "eu", "ev")
 WEIGHTINGS = ("tk", "prelec", "pwl", "identity", "llo", "prelec2")
 ERRORS = ("none", "per-subject")
 LOSSES = ("sse", "binomial", "mse")
+HELP = {
+    "data": "tk92-table3 (built in), a CSV file, a Choices13k folder, or Bruhin et al.'s "
+    "files (one, or their folder: pooled)",
+    "kind": "ce or choice (default: from the data)",
+    "format": "csv, choices13k (a folder with c13k_selections.csv and c13k_problems.json; the "
+    "default for such a folder, else csv) or bruhin2010 (Bruhin et al. 2010's CSVs)",
+    "all-problems": "Choices13k: every row, not only the 9,831 with Feedback and no ambiguity",
+    "model": "cpt (default), eu (expected power utility) or ev (expected value)",
+    "weighting": "cpt's weighting (default tk; llo and prelec2 have an elevation per domain)",
+    "where": "keep the rows whose column has this value, e.g. --where female==0",
+    "pwl-segments": "pieces of the pwl weighting (knots at k/N; default 4)",
+    "loss": "sse (CEs, the default), binomial (choices, the default) or mse (choices)",
+    "fix": "hold parameters at values, e.g. --fix lam=2.25 gamma=0.61 (ref=X moves the "
+    "reference point)",
+    "threads": "torch threads (default 1: the fit's tensors are small, and on a busy 2-core "
+    "machine 2 threads made the Choices13k fit 17-30x slower, docs/fit.md)",
+    "test-fraction": "hold out this share of the problems (whole problems), drawn with --seed",
+    "bootstrap": "bootstrap resamples for 95%% CIs (default 100; 0: none)",
+    "errors": "none (the --loss) or per-subject: CEs normal with sd sigma_{subject,domain} * "
+    "(z_max - z_min), maximum likelihood (Bruhin et al. 2010; CIs: bootstrap over subjects)",
+    "per-subject": "with --errors per-subject: also one parameter set per subject (subjects.csv)",
+    "mixture": "with --errors per-subject: a mixture of C types by EM (types.csv, mixture.json)",
+    "fit": "Fit CPT to people's certainty equivalents (--kind ce; least squares on the CE, or "
+    "--errors per-subject) or choices between two lotteries (--kind choice; logit P(B) = "
+    "sigmoid(phi (V(B) - V(A))), binomial likelihood). Writes params.json (an agent profile: "
+    "agents: [{fit: DIR/params.json}]), fit.csv, metrics.json, identifiability.json, report.md "
+    "and fit.png into --out. `cptmarl fit recover --help`: parameter recovery on a design.",
+    "recover": "Parameter recovery: draw true parameters from the usual ranges (alpha, beta in "
+    "[0.5, 1], lambda in [1, 3], gamma, delta in [0.4, 0.9], phi 0.5-2x the fitted phi), "
+    "simulate data on the design of --data (binomial choices with each row's number of "
+    "choices; CEs plus Gaussian noise), refit each, and write recovery.md, recovery.json, "
+    "recovery.csv and recovery.png into --out.",
+    "noise-sd": "CE data: noise sd in money units (default: the real fit's residual RMSE)",
+}
 
 
 def _fraction(text: str) -> float:
@@ -43,234 +74,67 @@ def _fraction(text: str) -> float:
     return value
 
 
-def _assignment_words(text: str) -> list[str]:
-    """``lam=2.25`` or ``lam=2.25,gamma=0.61`` -> the single assignments."""
-    words = [w.strip() for w in text.split(",") if w.strip()]
-    if not words:
-        raise argparse.ArgumentTypeError("empty; write NAME=VALUE, e.g. lam=2.25")
-    return words
-
-
-def parse_assignments(words: list[str], flag: str) -> dict[str, float]:
-    """``["lam=2.25", "gamma=0.61"]`` -> ``{"lam": 2.25, "gamma": 0.61}`` (numbers as people
-    write them: ``3e-4``, ``1/3``); UserError naming the flag for anything else."""
-    out: dict[str, float] = {}
-    for group in words:
-        for word in _assignment_words(group):
-            name, sep, value = word.partition("=")
-            name = name.strip()
-            if not sep or not name or not value.strip():
-                raise UserError(f"{flag} {word!r}: write NAME=VALUE, e.g. {flag} lam=2.25")
-            try:
-                number = float(Fraction(value.strip()))
-            except (ValueError, ZeroDivisionError, OverflowError):
-                try:
-                    number = float(value)
-                except ValueError:
-                    raise UserError(f"{flag} {word!r}: {value!r} is not a number") from None
-            if not math.isfinite(number):
-                raise UserError(f"{flag} {word!r}: the value must be a finite number")
-            if name in out:
-                raise UserError(f"{flag} names {name} twice")
-            out[name] = number
-    return out
-
-
-def _common(parser: argparse.ArgumentParser, *, required: bool) -> None:
+def _common(p: argparse.ArgumentParser, *, required: bool) -> None:
     """The data and model options of ``fit`` and ``fit recover``."""
-    parser.add_argument(
-        "--data",
-        required=required,
-        metavar="DATA",
-        help="tk92-table3 (built in), a CSV file, a Choices13k folder, or Bruhin et al.'s "
-        "files (one, or their folder: pooled)",
+    words = dict(nargs="+", action="extend", default=[], metavar="NAME=VALUE")
+    p.add_argument("--data", required=required, metavar="DATA", help=HELP["data"])
+    p.add_argument("--kind", choices=KINDS, default=None, help=HELP["kind"])
+    p.add_argument("--format", dest="fmt", choices=FORMATS, default=None, help=HELP["format"])
+    p.add_argument("--all-problems", action="store_true", help=HELP["all-problems"])
+    p.add_argument("--model", choices=MODELS, default="cpt", help=HELP["model"])
+    p.add_argument("--weighting", choices=WEIGHTINGS, default="tk", help=HELP["weighting"])
+    p.add_argument("--where", metavar="COLUMN==VALUE", default=None, help=HELP["where"])
+    p.add_argument(
+        "--pwl-segments", type=whole_number, default=4, metavar="N", help=HELP["pwl-segments"]
     )
-    parser.add_argument(
-        "--kind", choices=KINDS, default=None, help="ce or choice (default: from the data)"
-    )
-    parser.add_argument(
-        "--format",
-        dest="fmt",
-        choices=FORMATS,
-        default=None,
-        help="csv, choices13k (a folder with c13k_selections.csv and c13k_problems.json; the "
-        "default for such a folder, else csv) or bruhin2010 (Bruhin et al. 2010's CSVs)",
-    )
-    parser.add_argument(
-        "--all-problems",
-        action="store_true",
-        help="Choices13k: every row, not only the 9,831 with Feedback and no ambiguity",
-    )
-    parser.add_argument(
-        "--model",
-        choices=MODELS,
-        default="cpt",
-        help="cpt (default), eu (expected power utility) or ev (expected value)",
-    )
-    parser.add_argument(
-        "--weighting",
-        choices=WEIGHTINGS,
-        default="tk",
-        help="cpt's weighting (default tk; llo and prelec2 have an elevation per domain)",
-    )
-    parser.add_argument(
-        "--where",
-        metavar="COLUMN==VALUE",
-        default=None,
-        help="keep the rows whose column has this value, e.g. --where female==0",
-    )
-    parser.add_argument(
-        "--pwl-segments",
-        type=whole_number,
-        default=4,
-        metavar="N",
-        help="pieces of the pwl weighting (knots at k/N; default 4)",
-    )
-    parser.add_argument(
-        "--loss",
-        choices=LOSSES,
-        default=None,
-        help="sse (CEs, the default), binomial (choices, the default) or mse (choices)",
-    )
-    parser.add_argument(
-        "--fix",
-        nargs="+",
-        action="extend",
-        default=[],
-        metavar="NAME=VALUE",
-        help="hold parameters at values, e.g. --fix lam=2.25 gamma=0.61 (ref=X moves the "
-        "reference point)",
-    )
-    parser.add_argument(
-        "--starts", type=whole_number, default=4, help="optimiser starts (default 4)"
-    )
-    parser.add_argument("--seed", type=whole_number, default=0, help="split/bootstrap seed")
-    parser.add_argument(
-        "--threads",
-        type=whole_number,
-        default=1,
-        help="torch threads (default 1: the fit's tensors are small, and on a busy 2-core "
-        "machine 2 threads made the Choices13k fit 17-30x slower, docs/fit.md)",
-    )
-    parser.add_argument("--out", required=required, type=directory_path, help="output folder")
-    parser.add_argument("--quiet", action="store_true", help="print only the final line")
+    p.add_argument("--loss", choices=LOSSES, default=None, help=HELP["loss"])
+    p.add_argument("--fix", dest="fixed", **words, help=HELP["fix"])
+    p.add_argument("--starts", type=whole_number, default=4, help="optimiser starts (default 4)")
+    p.add_argument("--seed", type=whole_number, default=0, help="split/bootstrap seed")
+    p.add_argument("--threads", type=whole_number, default=1, help=HELP["threads"])
+    p.add_argument("--out", required=required, type=directory_path, help="output folder")
+    p.add_argument("--quiet", action="store_true", help="print only the final line")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``fit`` (and ``fit recover``) to the CLI."""
+    usage = "%(prog)s --data DATA --out DIR [options]"
     p = subparsers.add_parser(
         "fit",
         help="fit CPT to certainty equivalents or choices (see docs/fit.md)",
-        usage="%(prog)s --data DATA --out DIR [options]\n       %(prog)s recover --data DATA "
-        "--out DIR [options]",
-        description=(
-            "Fit CPT to people's certainty equivalents (--kind ce; least squares on the CE) "
-            "or choices between two lotteries (--kind choice; logit P(B) = "
-            "sigmoid(phi (V(B) - V(A))), binomial likelihood). Writes params.json (an agent "
-            "profile: agents: [{fit: DIR/params.json}]), fit.csv, metrics.json, "
-            "identifiability.json, report.md and fit.png into --out. `cptmarl fit recover "
-            "--help`: parameter recovery on a data set's design."
-        ),
+        usage=f"{usage}\n       %(prog)s recover --data DATA --out DIR [options]",
+        description=HELP["fit"],
     )
     _common(p, required=False)
-    p.add_argument(
-        "--test-fraction",
-        type=_fraction,
-        default=0.0,
-        metavar="F",
-        help="hold out this share of the problems (whole problems), drawn with --seed",
-    )
-    p.add_argument(
-        "--bootstrap",
-        type=whole_number,
-        default=100,
-        metavar="B",
-        help="bootstrap resamples for 95%% CIs (default 100; 0: none)",
-    )
-    p.add_argument(
-        "--errors",
-        choices=ERRORS,
-        default="none",
-        help="none (the --loss) or per-subject: CEs normal with sd sigma_{subject,domain} * "
-        "(z_max - z_min), maximum likelihood (Bruhin et al. 2010; CIs by a bootstrap over "
-        "subjects)",
-    )
-    p.add_argument(
-        "--per-subject",
-        action="store_true",
-        help="with --errors per-subject: also one parameter set per subject (subjects.csv)",
-    )
-    p.add_argument(
-        "--mixture",
-        type=whole_number,
-        default=None,
-        metavar="C",
-        help="with --errors per-subject: a mixture of C types by EM (types.csv, mixture.json)",
-    )
-    p.add_argument(
-        "--restarts", type=whole_number, default=10, help="--mixture's random restarts (10)"
-    )
+    frac, count = dict(type=_fraction, metavar="F"), dict(type=whole_number, metavar="B")
+    p.add_argument("--test-fraction", default=0.0, **frac, help=HELP["test-fraction"])
+    p.add_argument("--bootstrap", default=100, **count, help=HELP["bootstrap"])
+    p.add_argument("--errors", choices=ERRORS, default="none", help=HELP["errors"])
+    p.add_argument("--per-subject", action="store_true", help=HELP["per-subject"])
+    p.add_argument("--mixture", type=whole_number, metavar="C", help=HELP["mixture"])
+    p.add_argument("--restarts", type=whole_number, default=10, help="--mixture's restarts (10)")
     p.set_defaults(handler=run_fit, fit_parser=p)
     sub = p.add_subparsers(dest="fit_command", metavar="SUBCOMMAND")
-    r = sub.add_parser(
-        "recover",
-        prog=f"{p.prog} recover",  # not from fit's two-line usage
-        usage="%(prog)s --data DATA --out DIR [options]",
-        help="simulate data from known parameters on a design, refit, report the errors",
-        description=(
-            "Parameter recovery: draw true parameters from the usual ranges (alpha, beta in "
-            "[0.5, 1], lambda in [1, 3], gamma, delta in [0.4, 0.9], phi 0.5-2x the fitted "
-            "phi), simulate data on the design of --data (binomial choices with each row's "
-            "number of choices; CEs plus Gaussian noise), refit each, and write recovery.md, "
-            "recovery.json, recovery.csv and recovery.png into --out."
-        ),
-    )
+    help_ = "simulate data from known parameters on a design, refit, report the errors"
+    # prog: not from fit's two-line usage
+    r = sub.add_parser("recover", prog=f"{p.prog} recover", usage=usage, help=help_)
+    r.description = HELP["recover"]
     _common(r, required=True)
     r.add_argument("--draws", type=whole_number, default=20, help="simulated data sets")
-    r.add_argument(
-        "--true",
-        nargs="+",
-        action="extend",
-        default=[],
-        metavar="NAME=VALUE",
-        help="pin true values instead of drawing them, e.g. --true alpha=0.88",
-    )
-    r.add_argument(
-        "--noise-sd",
-        type=float,
-        default=None,
-        help="CE data: noise sd in money units (default: the real fit's residual RMSE)",
-    )
+    pin = "pin true values instead of drawing them, e.g. --true alpha=0.88"
+    r.add_argument("--true", nargs="+", action="extend", default=[], metavar="NAME=VALUE", help=pin)
+    r.add_argument("--noise-sd", type=float, default=None, help=HELP["noise-sd"])
     r.set_defaults(handler=run_recover)
 
 
-# ----------------------------------------------------------------------------- run
 def _options(args: argparse.Namespace):
+    """The parsed options as [`FitOptions`][cptmarl.fit.run.FitOptions]."""
+    from dataclasses import fields
+
     from cptmarl.fit.run import FitOptions
 
-    return FitOptions(
-        data=args.data,
-        out=args.out,
-        kind=args.kind,
-        fmt=args.fmt,
-        all_problems=args.all_problems,
-        model=args.model,
-        weighting=args.weighting,
-        pwl_segments=args.pwl_segments,
-        loss=args.loss,
-        fixed=parse_assignments(args.fix, "--fix"),
-        starts=args.starts,
-        seed=args.seed,
-        threads=args.threads,
-        test_fraction=getattr(args, "test_fraction", 0.0),
-        bootstrap=getattr(args, "bootstrap", 0),
-        errors=getattr(args, "errors", "none"),
-        per_subject=getattr(args, "per_subject", False),
-        mixture=getattr(args, "mixture", None),
-        restarts=getattr(args, "restarts", 10),
-        where=args.where,
-        draws=getattr(args, "draws", None),
-    )
+    names = [f.name for f in fields(FitOptions) if hasattr(args, f.name)]
+    return FitOptions(**{name: getattr(args, name) for name in names})
 
 
 def _print(lines: list[str], quiet: bool) -> None:
@@ -296,7 +160,6 @@ def run_fit(args: argparse.Namespace) -> int:
 def run_recover(args: argparse.Namespace) -> int:
     from cptmarl.fit.run import run_recover as recover_and_write
 
-    truth = parse_assignments(args.true, "--true")
-    lines = recover_and_write(_options(args), truth, args.noise_sd, progress=_say(args))
+    lines = recover_and_write(_options(args), args.true, args.noise_sd, progress=_say(args))
     _print(lines, args.quiet)
     return 0

@@ -23,7 +23,7 @@ from typing import NamedTuple
 import torch
 
 from cptmarl.cpt.params import NUMERIC_FIELDS, CPTParams
-from cptmarl.cpt.sorting import argsort_last
+from cptmarl.cpt.sorting import order_last
 from cptmarl.cpt.utility import UTILITY_EPS, has_ref, inverse_utility, utility
 from cptmarl.cpt.weighting import weight_gain, weight_loss
 from cptmarl.errors import UserError
@@ -223,7 +223,7 @@ def cpt_value_batched(
     x, q = torch.broadcast_tensors(x, q)
     if x.ndim == 0:
         raise UserError("cpt_value_batched needs outcomes with a last (outcome) dim")
-    order = argsort_last(x.detach())  # (torch.sort of short rows is slow on the CPU)
+    order = order_last(x.detach())  # (torch.sort of short rows is slow on the CPU)
     xs, qs = x.gather(-1, order), q.gather(-1, order)
     z = xs - params.ref if has_ref(params) else xs
     gain = z >= 0

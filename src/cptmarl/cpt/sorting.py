@@ -35,6 +35,18 @@ def _argsort_last_fake(x: torch.Tensor) -> torch.Tensor:
     return x.new_empty(x.shape, dtype=torch.long)
 
 
+def order_last(x: torch.Tensor) -> torch.Tensor:
+    """``argsort_last(x)``, calling numpy directly in eager mode on the CPU.
+
+    Why: the custom op's first call imports torch's compiler machinery, 3.5 s measured on the
+    2-core machine, which a short command (a ``cptmarl fit`` of 0.6 s) would pay every time.
+    Under ``torch.compile`` the custom op is used, as before.
+    """
+    if x.device.type == "cpu" and x.dtype != torch.bfloat16 and not torch.compiler.is_compiling():
+        return torch.from_numpy(np.argsort(x.detach().contiguous().numpy(), axis=-1))
+    return argsort_last(x)
+
+
 def sort_last(x: torch.Tensor) -> torch.Tensor:
     """``x`` ``[..., n]`` sorted ascending along its last dim; differentiable in ``x`` (each
     sorted entry's gradient goes to the entry it came from), like ``torch.sort(x).values``."""

@@ -7,11 +7,13 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import os
 import shutil
 import tempfile
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from fractions import Fraction
 from pathlib import Path
 
 from cptmarl.errors import UserError
@@ -45,7 +47,8 @@ class FitOptions:
     weighting: str = "tk"
     pwl_segments: int = 4
     loss: str | None = None
-    fixed: Mapping[str, float] = field(default_factory=dict)
+    #: ``--fix`` words (``["lam=2.25"]``) or a mapping of name -> value
+    fixed: list[str] | Mapping[str, float] = field(default_factory=dict)
     starts: int = 4
     seed: int = 0
     threads: int = 1
@@ -57,6 +60,39 @@ class FitOptions:
     restarts: int = 10
     where: str | None = None
     draws: int | None = None
+
+
+def _assignment_words(text: str) -> list[str]:
+    """``lam=2.25`` or ``lam=2.25,gamma=0.61`` -> the single assignments."""
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    if not words:
+        raise UserError("empty; write NAME=VALUE, e.g. lam=2.25")
+    return words
+
+
+def parse_assignments(words: list[str], flag: str) -> dict[str, float]:
+    """``["lam=2.25", "gamma=0.61"]`` -> ``{"lam": 2.25, "gamma": 0.61}`` (numbers as people
+    write them: ``3e-4``, ``1/3``); UserError naming the flag for anything else."""
+    out: dict[str, float] = {}
+    for group in words:
+        for word in _assignment_words(group):
+            name, sep, value = word.partition("=")
+            name = name.strip()
+            if not sep or not name or not value.strip():
+                raise UserError(f"{flag} {word!r}: write NAME=VALUE, e.g. {flag} lam=2.25")
+            try:
+                number = float(Fraction(value.strip()))
+            except (ValueError, ZeroDivisionError, OverflowError):
+                try:
+                    number = float(value)
+                except ValueError:
+                    raise UserError(f"{flag} {word!r}: {value!r} is not a number") from None
+            if not math.isfinite(number):
+                raise UserError(f"{flag} {word!r}: the value must be a finite number")
+            if name in out:
+                raise UserError(f"{flag} names {name} twice")
+            out[name] = number
+    return out
 
 
 def write_outputs(out: Path, files: dict[str, bytes]) -> None:
@@ -146,9 +182,13 @@ def prepare(opts: FitOptions):
     data = load_data(opts.data, opts.kind, opts.fmt, all_problems=opts.all_problems)
     if opts.all_problems and data.source == "tk92-table3":
         raise UserError("--all-problems applies to Choices13k only")
-    if opts.where:
+    if opts.where is not None:
         data = select_where(data, opts.where)
-    fixed = dict(opts.fixed)
+    fixed = (
+        dict(opts.fixed)
+        if isinstance(opts.fixed, Mapping)
+        else parse_assignments(opts.fixed, "--fix")
+    )
     ref = fixed.pop("ref", 0.0)
     spec = ModelSpec(
         kind=data.kind,
@@ -254,7 +294,7 @@ def run_fit(opts: FitOptions, progress: Callable[[str], None] | None = None) -> 
 
 def run_recover(
     opts: FitOptions,
-    truth: Mapping[str, float],
+    truth: list[str] | Mapping[str, float],
     noise_sd: float | None,
     progress: Callable[[str], None] | None = None,
 ) -> list[str]:
@@ -266,6 +306,8 @@ def run_recover(
     if opts.errors != "none":
         raise UserError("fit recover simulates the least-squares and choice models only")
     data, spec = prepare(opts)
+    if not isinstance(truth, Mapping):
+        truth = parse_assignments(truth, "--true")
     rec = recover(
         data,
         spec,
