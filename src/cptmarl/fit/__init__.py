@@ -20,8 +20,8 @@ Public API:
   [`CPTParams`][cptmarl.cpt.CPTParams]), [`load_population`][cptmarl.fit.load_population] (a
   mixture's types and shares)
 
-See docs/fit.md. This package imports [`cptmarl.cpt`][cptmarl.cpt], ``cptmarl.errors`` and,
-to write its files atomically, ``cptmarl.training.io``.
+See docs/fit.md. This package imports only [`cptmarl.cpt`][cptmarl.cpt] (and
+``cptmarl.errors``).
 """
 
 from cptmarl.fit.bruhin import read_bruhin2010

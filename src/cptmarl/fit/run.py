@@ -102,8 +102,6 @@ def write_outputs(out: Path, files: dict[str, bytes]) -> None:
     existing folder each file is replaced atomically (``os.replace``). An error leaves the
     folder as it was before (the temporary copy is removed).
     """
-    from cptmarl.training.io import atomic_write_bytes
-
     out = Path(out)
     parent = out.parent if str(out.parent) else Path(".")
     try:
@@ -116,7 +114,7 @@ def write_outputs(out: Path, files: dict[str, bytes]) -> None:
         raise UserError(f"cannot write into {str(parent)!r}: {exc.strerror}") from None
     try:
         for name, data in files.items():
-            atomic_write_bytes(staging / name, data)
+            _write_synced(staging / name, data)
         if not out.exists():
             os.rename(staging, out)
             return
@@ -127,6 +125,16 @@ def write_outputs(out: Path, files: dict[str, bytes]) -> None:
     finally:
         if staging.exists():
             shutil.rmtree(staging, ignore_errors=True)
+
+
+def _write_synced(path: Path, data: bytes) -> None:
+    """Write a file of the (private, fresh) staging folder and flush it to disk; the files
+    become visible only by the rename or ``os.replace`` of
+    [`write_outputs`][cptmarl.fit.run.write_outputs]."""
+    with open(path, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def _json(obj) -> bytes:
