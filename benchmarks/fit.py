@@ -212,9 +212,8 @@ def bruhin(lines: list[str], folder: Path) -> None:
         "`cptmarl fit --format bruhin2010 --weighting llo --errors per-subject`: CEs normal "
         "with sd sigma_{subject,domain} (z_max - z_min), sigmas profiled, 4 starts. The "
         "authors' C=1 estimates are the first six numbers of their supplement's "
-        "`XXXX_startval_model1cl.csv`. Times are of a second fit in the same process (the "
-        "first call of the exact CPT value also imports torch's compiler machinery, "
-        "measured below).",
+        "`XXXX_startval_model1cl.csv`. Times are of fits after a first one in the same process "
+        "(the first pays one-time setup, measured below).",
         "",
         "| data | CEs | subjects | alpha | beta | gamma+ | gamma- | delta+ | delta- | "
         "log-likelihood | fit (s) |",
