@@ -2,7 +2,8 @@
 
 Why: torch's CPU sort of many short rows (the 64 atoms of each of a batch's quantile
 distributions) costs about 4x numpy's argsort (measured in benchmarks/results/learner.md), and
-every distributional update sorts twice. :func:`sort_last` takes the order from numpy on the
+every distributional update sorts twice. [`sort_last`][cptmarl.cpt.sorting.sort_last] takes the
+order from numpy on the
 CPU (torch's ``argsort`` elsewhere) and gathers the values with torch, so gradients flow
 through the gather as they would through ``torch.sort``. The order is a custom op with a fake
 implementation, so that a compiled update calls it as one external kernel.
@@ -32,6 +33,18 @@ def _argsort_last_cpu(x: torch.Tensor) -> torch.Tensor:
 def _argsort_last_fake(x: torch.Tensor) -> torch.Tensor:
     # contiguous, as both kernels return it
     return x.new_empty(x.shape, dtype=torch.long)
+
+
+def order_last(x: torch.Tensor) -> torch.Tensor:
+    """``argsort_last(x)``, calling numpy directly in eager mode on the CPU.
+
+    Why: the custom op's first call imports torch's compiler machinery, 3.5 s measured on the
+    2-core machine, which a short command (a ``cptmarl fit`` of 0.6 s) would pay every time.
+    Under ``torch.compile`` the custom op is used, as before.
+    """
+    if x.device.type == "cpu" and x.dtype != torch.bfloat16 and not torch.compiler.is_compiling():
+        return torch.from_numpy(np.argsort(x.detach().contiguous().numpy(), axis=-1))
+    return argsort_last(x)
 
 
 def sort_last(x: torch.Tensor) -> torch.Tensor:

@@ -1,21 +1,26 @@
 """What a fit predicts, from parameters kept valid by construction.
 
-A :class:`ModelSpec` says which model is fitted (``cpt``, ``eu`` or ``ev``), with which
+A [`ModelSpec`][cptmarl.fit.models.ModelSpec] says which model is fitted (``cpt``, ``eu`` or
+``ev``), with which
 weighting, and which parameters are free, fixed or tied. The optimiser works on an
 unconstrained vector ``z`` ``[S, k]`` (``S`` parameter sets at once: starts, bootstrap
-resamples, recovery draws); :meth:`ModelSpec.natural` maps it to the natural parameters, each
-inside its bounds (:data:`BOUNDS`), so every set the optimiser tries is a valid
-:class:`~cptmarl.cpt.CPTParams` (e.g. TK weighting keeps ``gamma >= 0.2792``):
+resamples, recovery draws); [`ModelSpec.natural`][cptmarl.fit.models.ModelSpec.natural] maps it to
+the natural parameters, each
+inside its bounds ([`BOUNDS`][cptmarl.fit.models.BOUNDS]), so every set the optimiser tries is a
+valid
+[`CPTParams`][cptmarl.cpt.CPTParams] (e.g. TK weighting keeps ``gamma >= 0.2792``):
 
 * bounded parameters: ``lo + (hi - lo) * sigmoid(z)``; ``lam`` and ``phi`` on a log scale;
 * ``pwl`` weighting: a continuous piecewise-linear ``w`` with knots at ``0, 1/n, ..., 1``
   whose increments are ``softmax([0, z_1, ..., z_{n-1}])`` (positive, summing to 1: ``w`` is
   increasing from 0 to 1).
 
-Predictions (:func:`predict`) use the exact CPT values of :func:`cptmarl.cpt.cpt_value_batched`
+Predictions ([`predict`][cptmarl.fit.models.predict]) use the exact CPT values of
+[`cptmarl.cpt.cpt_value_batched`][cptmarl.cpt.cpt_value_batched]
 for all rows and sets at once (parameters ``[S, 1, 1]`` against lotteries ``[N, m]``):
 
-* ``ce``: ``CE = ref + u^{-1}(V)`` (:func:`cptmarl.cpt.inverse_utility`), money units;
+* ``ce``: ``CE = ref + u^{-1}(V)`` ([`cptmarl.cpt.inverse_utility`][cptmarl.cpt.inverse_utility]),
+money units;
 * ``choice``: the logit ``eta = phi * (V(B) - V(A))`` of choosing B (``P(B) = sigmoid(eta)``).
 
 A ``pwl`` weighting is linear in its knot increments, and CPT's decision weights are linear in
@@ -48,20 +53,40 @@ from cptmarl.fit.tk92 import PUBLISHED
 
 F64 = torch.float64
 MODELS = ("cpt", "eu", "ev")
-FIT_WEIGHTINGS = ("tk", "prelec", "pwl", "identity")
+FIT_WEIGHTINGS = ("tk", "prelec", "pwl", "identity", "llo", "prelec2")
+#: The families with a curvature per domain (``gamma``, ``delta``).
+CURVED = ("tk", "prelec", "llo", "prelec2")
+#: The families that add an elevation per domain.
+TWO_PARAMETER = ("llo", "prelec2")
 #: The scalar parameters, in the order of ``z``'s columns (pwl knots follow).
-SCALAR_NAMES = ("alpha", "beta", "gamma", "delta", "lam", "phi")
+SCALAR_NAMES = (
+    "alpha",
+    "beta",
+    "gamma",
+    "delta",
+    "elevation_gain",
+    "elevation_loss",
+    "lam",
+    "phi",
+)
 #: Natural-scale bounds ``(lo, hi, scale)`` of the fitted parameters (``gamma``/``delta``
-#: depend on the weighting: :func:`bounds`).
+#: depend on the weighting: [`bounds`][cptmarl.fit.models.bounds]).
 BOUNDS: dict[str, tuple[float, float, str]] = {
     "alpha": (0.05, 2.0, "linear"),
     "beta": (0.05, 2.0, "linear"),
     "lam": (0.1, 10.0, "log"),
     "phi": (1e-4, 1e3, "log"),
 }
-WEIGHT_BOUNDS = {"tk": (TK_MIN_GAMMA, 2.0, "linear"), "prelec": (0.05, 3.0, "linear")}
+WEIGHT_BOUNDS = {
+    "tk": (TK_MIN_GAMMA, 2.0, "linear"),
+    "prelec": (0.05, 3.0, "linear"),
+    "llo": (0.05, 3.0, "linear"),
+    "prelec2": (0.05, 3.0, "linear"),
+}
+#: Elevations of the two-parameter weightings, on a log scale (1 is no elevation change).
+ELEVATION_BOUNDS = (0.05, 20.0, "log")
 #: Values that parameters the data cannot identify keep (TK92's medians), and starting values.
-DEFAULTS = {**PUBLISHED, "phi": 1.0}
+DEFAULTS = {**PUBLISHED, "phi": 1.0, "elevation_gain": 1.0, "elevation_loss": 1.0}
 #: What each parameter is, for messages and reports.
 MEANINGS = {
     "alpha": "curvature of gains",
@@ -69,14 +94,22 @@ MEANINGS = {
     "lam": "loss aversion",
     "gamma": "weighting of gains",
     "delta": "weighting of losses",
+    "elevation_gain": "elevation of the weighting of gains",
+    "elevation_loss": "elevation of the weighting of losses",
     "phi": "choice sensitivity (logit)",
 }
 
 
-def bounds(name: str, weighting: str) -> tuple[float, float, str]:
-    """``(lo, hi, scale)`` of a scalar parameter."""
+def bounds(name: str, weighting: str, utility_max: float = 2.0) -> tuple[float, float, str]:
+    """``(lo, hi, scale)`` of a scalar parameter (``utility_max``: the upper bound of the
+    utility exponents ``alpha`` and ``beta``)."""
     if name in ("gamma", "delta"):
         return WEIGHT_BOUNDS[weighting]
+    if name in ("elevation_gain", "elevation_loss"):
+        return ELEVATION_BOUNDS
+    if name in ("alpha", "beta"):
+        lo, _, scale = BOUNDS[name]
+        return lo, utility_max, scale
     return BOUNDS[name]
 
 
@@ -105,6 +138,8 @@ class ModelSpec:
         pwl_segments: for ``pwl``: the number of linear pieces (knots at ``k / n``).
         fixed: parameters held at a value (``--fix``), e.g. ``{"lam": 2.25}``.
         ref: the reference point (outcomes ``>= ref`` are gains).
+        utility_max: upper bound of ``alpha`` and ``beta`` (default 2; the CE likelihood uses
+            4, since people's exponents exceed 1: Bruhin et al. 2010).
     """
 
     kind: str
@@ -113,6 +148,7 @@ class ModelSpec:
     pwl_segments: int = 4
     fixed: Mapping[str, float] = field(default_factory=dict)
     ref: float = 0.0
+    utility_max: float = 2.0
 
     def __post_init__(self) -> None:
         if self.kind not in ("ce", "choice"):
@@ -130,6 +166,8 @@ class ModelSpec:
             raise UserError(f"--pwl-segments must be a whole number in 1..20, got {n!r}")
         if not math.isfinite(float(self.ref)):
             raise UserError(f"ref must be a finite number, got {self.ref!r}")
+        if not (isinstance(self.utility_max, int | float) and 1.0 <= self.utility_max <= 10.0):
+            raise UserError(f"utility_max must lie in [1, 10], got {self.utility_max!r}")
         roles = self._model_roles()
         for name, value in self.fixed.items():
             if name not in roles:
@@ -153,7 +191,7 @@ class ModelSpec:
     # ------------------------------------------------------------------ structure
     @property
     def cpt_weighting(self) -> str:
-        """The :class:`CPTParams` weighting family the predictions use."""
+        """The [`CPTParams`][cptmarl.cpt.CPTParams] weighting family the predictions use."""
         return "identity" if self.model != "cpt" else self.weighting
 
     @property
@@ -180,8 +218,10 @@ class ModelSpec:
     def scalar_names(self) -> tuple[str, ...]:
         """The scalar parameters this model has (free or not)."""
         names = ["alpha", "beta", "lam"]
-        if self.cpt_weighting in ("tk", "prelec"):
+        if self.cpt_weighting in CURVED:
             names += ["gamma", "delta"]
+        if self.cpt_weighting in TWO_PARAMETER:
+            names += ["elevation_gain", "elevation_loss"]
         if self.kind == "choice":
             names.append("phi")
         return tuple(n for n in SCALAR_NAMES if n in names)
@@ -222,10 +262,10 @@ class ModelSpec:
         self, z: torch.Tensor, extra_held: Mapping[str, float] | None = None
     ) -> dict[str, torch.Tensor]:
         """Natural parameters from the unconstrained ``z`` ``[..., k]`` (``[S, k]``, or
-        ``[S, N, k]`` for one copy per row, see :func:`predict`).
+        ``[S, N, k]`` for one copy per row, see [`predict`][cptmarl.fit.models.predict]).
 
         Returns:
-            Every scalar of :attr:`scalar_names` as ``[...]`` (held ones as constants, ``beta``
+            Every scalar of ``scalar_names`` as ``[...]`` (held ones as constants, ``beta``
             of ``eu`` equal to ``alpha``), and for ``pwl`` the knot values ``"w+"``, ``"w-"``
             ``[..., n + 1]`` (0 first, 1 last).
         """
@@ -234,7 +274,7 @@ class ModelSpec:
         lead = z.shape[:-1]
         out: dict[str, torch.Tensor] = {}
         for j, name in enumerate(free):
-            lo, hi, scale = bounds(name, self.cpt_weighting)
+            lo, hi, scale = bounds(name, self.cpt_weighting, self.utility_max)
             out[name] = _from_unit(torch.sigmoid(z[..., j]), lo, hi, scale)
         for name in self.scalar_names:
             if name in held:
@@ -254,11 +294,11 @@ class ModelSpec:
     def to_z(
         self, values: Mapping[str, torch.Tensor], extra_held: Mapping[str, float] | None = None
     ) -> torch.Tensor:
-        """The inverse of :meth:`natural`: ``z`` ``[S, k]`` from natural values (each ``[S]``;
+        """The inverse of ``natural``: ``z`` ``[S, k]`` from natural values (each ``[S]``;
         pwl knots ``[S, n + 1]``), clamped just inside the bounds."""
         cols = []
         for name in self.free_scalars(extra_held):
-            lo, hi, scale = bounds(name, self.cpt_weighting)
+            lo, hi, scale = bounds(name, self.cpt_weighting, self.utility_max)
             u = _to_unit(torch.as_tensor(values[name], dtype=F64), lo, hi, scale)
             u = u.clamp(1e-6, 1 - 1e-6)
             cols.append(torch.log(u) - torch.log1p(-u))
@@ -287,15 +327,22 @@ class ModelSpec:
 
     # ------------------------------------------------------------------ CPT objects
     def cpt_params(self, nat: Mapping[str, torch.Tensor], trailing: int) -> CPTParams:
-        """The :class:`CPTParams` of the sets ``nat`` holds (each field ``[...]``), fields
-        ``[...] + [1] * trailing`` (pwl: the knots are not in it; see :func:`lottery_values`)."""
+        """The [`CPTParams`][cptmarl.cpt.CPTParams] of the sets ``nat`` holds (each field
+        ``[...]``), fields
+        ``[...] + [1] * trailing`` (pwl: the knots are not in it; see
+        ``lottery_values``)."""
 
         def shape(t: torch.Tensor) -> torch.Tensor:
             return t.reshape(*t.shape, *([1] * trailing))
 
         extra = {}
-        if self.cpt_weighting in ("tk", "prelec"):
+        if self.cpt_weighting in CURVED:
             extra = {"gamma": shape(nat["gamma"]), "delta": shape(nat["delta"])}
+        if self.cpt_weighting in TWO_PARAMETER:
+            extra.update(
+                elevation_gain=shape(nat["elevation_gain"]),
+                elevation_loss=shape(nat["elevation_loss"]),
+            )
         weighting = "identity" if self.is_pwl else self.cpt_weighting
         return CPTParams(
             alpha=shape(nat["alpha"]),
@@ -308,7 +355,7 @@ class ModelSpec:
         )
 
     def pwl_list(self, knot_values: list[float]) -> tuple[float, ...]:
-        """The ``L`` list (:mod:`cptmarl.cpt.params`) of the pwl weighting through
+        """The ``L`` list (``cptmarl.cpt.params``) of the pwl weighting through
         ``(k / n, knot_values[k])``."""
         t = self.knots.tolist()
         slopes, intercepts = [], []
@@ -322,11 +369,17 @@ class ModelSpec:
         return tuple(out + t[1:-1])
 
     def result_params(self, nat: Mapping[str, torch.Tensor], index: int = 0) -> CPTParams:
-        """Set ``index`` as a validated, plain :class:`CPTParams` (floats), for profiles."""
+        """Set ``index`` as a validated, plain [`CPTParams`][cptmarl.cpt.CPTParams] (floats), for
+        profiles."""
         vals = {k: float(nat[k][index]) for k in ("alpha", "beta", "lam")}
         extra: dict = {}
-        if self.cpt_weighting in ("tk", "prelec"):
+        if self.cpt_weighting in CURVED:
             extra = {"gamma": float(nat["gamma"][index]), "delta": float(nat["delta"][index])}
+        if self.cpt_weighting in TWO_PARAMETER:
+            extra.update(
+                elevation_gain=float(nat["elevation_gain"][index]),
+                elevation_loss=float(nat["elevation_loss"][index]),
+            )
         if self.is_pwl:
             extra = {
                 "pwl_gain": self.pwl_list(nat["w+"][index].tolist()),
@@ -363,7 +416,7 @@ def lottery_values(
     """Exact CPT values ``[S, N]`` of ``N`` lotteries under ``S`` parameter sets (``nat``
     fields ``[S]``). ``per_row``: the fields are ``[S, N]``, one copy of set ``s`` per row, so
     that one backward pass of the summed values gives every row's own derivatives (the
-    Jacobian, see :func:`cptmarl.fit.fitting.jacobian`).
+    Jacobian, see [`cptmarl.fit.fitting.jacobian`][cptmarl.fit.fitting.jacobian]).
     """
     params = spec.cpt_params(nat, trailing=1 if per_row else 2)
     x, q = lotteries.outcomes, lotteries.probs
@@ -394,7 +447,7 @@ def predict(
 ) -> torch.Tensor:
     """``[S, N]`` predictions: certainty equivalents (``ce``, money units) or the logit
     ``eta = phi * (V(B) - V(A))`` of choosing B (``choice``). ``per_row``: see
-    :func:`lottery_values`."""
+    ``lottery_values``."""
     v_a = lottery_values(spec, nat, data.a, per_row=per_row)
     if data.kind == "ce":
         return inverse_utility(v_a, spec.cpt_params(nat, trailing=0 if per_row else 1))
