@@ -114,10 +114,11 @@ def _compare_compiled_with_eager(case: str, device: str) -> None:
 def test_many_compiled_learners_in_one_process(monkeypatch):
     """A sweep worker or a serial reproduction trains run after run in one process: each
     learner's graph is its own, so none hits dynamo's recompile limit (8 per code object; here
-    lowered to 2, and made an error, so that 3 learners show what 9 would)."""
-    monkeypatch.setattr(torch._dynamo.config, "recompile_limit", 2)
+    lowered to 1, and made an error, so that 2 learners show what 9 would: a second learner
+    sharing the first one's code object would need a second graph of it)."""
+    monkeypatch.setattr(torch._dynamo.config, "recompile_limit", 1)
     monkeypatch.setattr(torch._dynamo.config, "fail_on_recompile_limit_hit", True)
-    for seed in range(3):
+    for seed in range(2):
         t = Trainer(config("cpt", compile=True, actor_warmup=0, seeds=[seed]))
         t.run_iteration()
         assert t.setup.learner._compiled_once
