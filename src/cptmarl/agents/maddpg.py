@@ -34,7 +34,7 @@ from cptmarl.agents.adaptive import AdaptiveParams
 from cptmarl.agents.critic_layout import CriticLayout
 from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_state
 from cptmarl.agents.networks import StackedMLP, groupwise_clip_, polyak_update
-from cptmarl.agents.policy_average import ActionRecord, fit_action_average
+from cptmarl.agents.policy_average import ActionRecord, ActorAveraging
 from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
 from cptmarl.errors import TrainingError
@@ -105,7 +105,7 @@ def _joint_index(dims: Sequence[int], padded: int, device) -> torch.Tensor | Non
     return torch.tensor(idx, dtype=torch.long, device=device)
 
 
-class CPTMADDPG:
+class CPTMADDPG(ActorAveraging):
     """The learner. ``act`` for rollouts, ``update`` for one gradient step of every network.
 
     Args:
@@ -539,47 +539,6 @@ class CPTMADDPG:
         loss.backward()
         self.adaptive_opt.step()
         return {"bellman_gap": gap.detach(), "adaptive_loss": loss.detach()}
-
-    # ----------------------------------------------------------------------------- averaging
-    @torch.no_grad()
-    def add_to_average(self, obs: torch.Tensor | None = None) -> None:
-        """Add the actors' current weights to their running uniform average, and with ``obs``
-        (padded observations ``[S, N, B, D]``) record their noise-free actions there too.
-
-        Why: in self-play the learners' bid functions keep circling the equilibrium instead of
-        settling on it (each critic chases the other's last bids), and the time average of
-        such dynamics lies far closer to the equilibrium than the last iterate does
-        (docs/learner.md). Rollouts keep using the online actors; the average is the policy
-        that is saved for evaluation (``policy_actor``): the weight average, or, where actions
-        were recorded, a network fitted to the recorded actions (``agents.policy_average``).
-        """
-        if obs is not None:
-            B, D = obs.shape[2:]
-            x = obs if self.net_index is None else obs.index_select(1, self.net_index)
-            x = x.reshape(self.G, B, D)
-            self.action_record.add(x, self.actor(x))
-        self._fitted_average = None
-        if self.average_actor is None:
-            self.average_actor = copy.deepcopy(self.actor).requires_grad_(False)
-            self.n_averaged = 1
-            return
-        self.n_averaged += 1
-        polyak_update(self.average_actor, self.actor, 1.0 / self.n_averaged)
-
-    @property
-    def policy_actor(self) -> StackedMLP:
-        """The actors a run's policy is: the fit to their recorded actions where actions were
-        recorded, else their weight average where one was kept, else the online ones."""
-        if self.average_actor is None:
-            return self.actor
-        if not len(self.action_record):
-            return self.average_actor
-        if self._fitted_average is None:  # fitted once per averaged iteration, on demand
-            with torch.enable_grad():
-                self._fitted_average = fit_action_average(
-                    self.average_actor, *self.action_record.tensors()
-                )
-        return self._fitted_average
 
     # ----------------------------------------------------------------------------- state
     def state_dict(self) -> dict:

@@ -20,7 +20,7 @@ import copy
 
 import torch
 
-from cptmarl.agents.networks import StackedMLP
+from cptmarl.agents.networks import StackedMLP, polyak_update
 
 #: Regression settings of [`fit_action_average`][cptmarl.agents.policy_average.fit_action_average].
 #: On the self-play presets the fitted bid functions lie 0.08-0.32% of v_max from the record's mean
@@ -100,3 +100,50 @@ def fit_action_average(
         opt.step()
         schedule.step()
     return net.requires_grad_(False)
+
+
+class ActorAveraging:
+    """The learner's average of its actors over iterations (mixed into
+    [`CPTMADDPG`][cptmarl.agents.maddpg.CPTMADDPG]): it uses the learner's ``actor``,
+    ``net_index``, ``G``, ``average_actor``, ``n_averaged``, ``action_record`` and
+    ``_fitted_average``."""
+
+    @torch.no_grad()
+    def add_to_average(self, obs: torch.Tensor | None = None) -> None:
+        """Add the actors' current weights to their running uniform average, and with ``obs``
+        (padded observations ``[S, N, B, D]``) record their noise-free actions there too.
+
+        Why: in self-play the learners' bid functions keep circling the equilibrium instead of
+        settling on it (each critic chases the other's last bids), and the time average of
+        such dynamics lies far closer to the equilibrium than the last iterate does
+        (docs/learner.md). Rollouts keep using the online actors; the average is the policy
+        that is saved for evaluation (``policy_actor``): the weight average, or, where actions
+        were recorded, a network fitted to the recorded actions (``agents.policy_average``).
+        """
+        if obs is not None:
+            B, D = obs.shape[2:]
+            x = obs if self.net_index is None else obs.index_select(1, self.net_index)
+            x = x.reshape(self.G, B, D)
+            self.action_record.add(x, self.actor(x))
+        self._fitted_average = None
+        if self.average_actor is None:
+            self.average_actor = copy.deepcopy(self.actor).requires_grad_(False)
+            self.n_averaged = 1
+            return
+        self.n_averaged += 1
+        polyak_update(self.average_actor, self.actor, 1.0 / self.n_averaged)
+
+    @property
+    def policy_actor(self) -> StackedMLP:
+        """The actors a run's policy is: the fit to their recorded actions where actions were
+        recorded, else their weight average where one was kept, else the online ones."""
+        if self.average_actor is None:
+            return self.actor
+        if not len(self.action_record):
+            return self.average_actor
+        if self._fitted_average is None:  # fitted once per averaged iteration, on demand
+            with torch.enable_grad():
+                self._fitted_average = fit_action_average(
+                    self.average_actor, *self.action_record.tensors()
+                )
+        return self._fitted_average
