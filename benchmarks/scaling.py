@@ -21,9 +21,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
-import tempfile
 import time
-from pathlib import Path
 
 import torch
 
@@ -35,7 +33,7 @@ from cptmarl.training.runner import Trainer
 def timed_iterations(config, iterations: int) -> tuple[float, float, float]:
     """Median ``(update seconds, iteration seconds, rollout seconds)`` per iteration over the
     iterations after the first."""
-    trainer = Trainer(config, Path(tempfile.mkdtemp("-scaling")))
+    trainer = Trainer(config)  # replay_storage memory: no run directory needed
     updates, walls, rollouts = [], [], []
     for it in range(iterations):
         row = trainer.run_iteration()[0]
