@@ -16,7 +16,7 @@ from cptmarl import __version__
 from cptmarl.errors import TrainingError, UserError
 
 # Subcommand modules, in the order `--help` lists them.
-COMMAND_MODULES = ("cpt", "train", "evaluate", "presets", "reproduce", "sweep", "fit")
+COMMAND_MODULES = ("cpt", "train", "evaluate", "presets", "reproduce", "sweep", "fit", "check")
 
 
 #: A command-line word that is a negative number in any notation people write: ``-3``, ``-.5``,

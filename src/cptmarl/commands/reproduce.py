@@ -58,6 +58,12 @@ def register(subparsers) -> None:
     parser.add_argument(
         "--address", default=None, help="with --backend ray: join this Ray cluster (HOST:PORT)"
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the reproduction in --out (refused if there is none); the same command "
+        "without it continues it too",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -94,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         only=args.only,
         jobs=args.jobs if args.jobs is not None else available_cores(),
         executor=executor,
+        resume=args.resume,
     )
     for r in result.findings:
         verdict = r.verdict + (" (preview)" if r.id in result.previews else "")

@@ -51,6 +51,12 @@ def register(subparsers) -> None:
         default=None,
         help="reruns of a failing trial before it is reported (default: the file's, else 1)",
     )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep in --out (refused if there is none); running the same command "
+        "again without it continues it too",
+    )
     p.set_defaults(handler=run)
 
 
@@ -70,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         retries=args.retries,
         num_cpus=args.num_cpus,
         command=command,
+        resume=args.resume,
     )
     failed = [r for r in result.results if r.status != "finished"]
     print(

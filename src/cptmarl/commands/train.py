@@ -109,6 +109,8 @@ def config_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    from cptmarl.errors import UserError
+    from cptmarl.training.lock import LOCK_FILE, folder_lock
     from cptmarl.training.runner import train
 
     config = config_from_args(args)
@@ -117,6 +119,16 @@ def run(args: argparse.Namespace) -> int:
 
         print(yamlio.dumps(config.to_dict()), end="")
         return 0
-    out = train(config, args.out, resume=args.resume, progress=not args.quiet)
+    out = args.out
+    if not args.resume and out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir()):
+        raise UserError(
+            f"run directory {str(out)!r} is not empty; pass --resume to continue "
+            "it or choose another --out"
+        )
+    with folder_lock(out):
+        # The lock file is the folder's only entry for a new run, and the runner refuses a
+        # non-empty folder without resume: resume=True on a folder with no checkpoint trains
+        # from scratch, exactly as a new run does.
+        train(config, out, resume=True, progress=not args.quiet)
     print(f"run written to {out}  (metrics: {out / 'metrics.csv'})")
     return 0

@@ -17,8 +17,10 @@ import numpy as np
 
 from cptmarl.reproduction import findings as fnd
 from cptmarl.reproduction import stats
+from cptmarl.reproduction.plan import PAPER_REPORT
 from cptmarl.reproduction.profiles import EXPERIMENTS, PROFILES
 from cptmarl.training import presets as presets_mod
+from cptmarl.training.io import atomic_write_text
 
 PAPER = (
     'Lalmohammed, Gupta, Shah, Ramji. "Modeling Human Behavior Without Humans: Prospect '
@@ -114,8 +116,6 @@ def preview_note(rep) -> tuple[str, str] | None:
     previews = rep.previews
     if not previews:
         return None
-    from cptmarl.reproduction.reproduce import PAPER_REPORT
-
     first = (
         f" **Preview:** {len(previews)} of {len(rep.findings)} verdicts come from runs below "
         f"their checks' declared budgets; the verdicts at those budgets: `{PAPER_REPORT}` (the "
@@ -554,6 +554,7 @@ def write_report(rep) -> tuple[Path, Path]:
     blocks = build_blocks(rep)
     md = rep.out_dir / "report.md"
     htm = rep.out_dir / "report.html"
-    md.write_text(render_markdown(blocks, rep.out_dir), encoding="utf-8")
-    htm.write_text(render_html(blocks), encoding="utf-8")
+    # atomically: a kill or a full disk leaves the previous report or none, never half of one
+    atomic_write_text(md, render_markdown(blocks, rep.out_dir))
+    atomic_write_text(htm, render_html(blocks))
     return md, htm

@@ -2,16 +2,19 @@
 
 Layout of ``out_dir``::
 
+    cptmarl.lock              while a sweep writes here: its pid, host and command
     sweep.json                the sweep file as given and its trials (name, swept values)
     status.json               per trial: finished / failed (with its error) / pending
     trials/<trial>/           one training run per trial (the runner's files; eval/ if needed)
-    results.csv, summary.md   one row per trial (see cptmarl.sweeps.report)
+    summary.md                what was swept, every trial, failures, figures
+    results.csv               one row per trial (see cptmarl.sweeps.report); written last
     figures/                  heatmaps (PNG + PDF)
     ray/tune/                 Ray Tune's own experiment files (not needed to read results)
 
 The run directories are the source of truth: a trial with ``finished.json`` (and, when a
 metric needs it, ``eval/summary.json``) is not launched again; any other trial is launched and
-continues its run directory with the runner's exact ``resume``.
+continues its run directory with the runner's exact ``resume``. Every file is written
+atomically (a kill or a full disk leaves the previous version or none), ``results.csv`` last.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from cptmarl.sweeps import metrics as metrics_mod
 from cptmarl.sweeps.report import TrialResult, figures, write_results_csv, write_summary
 from cptmarl.sweeps.spec import SweepSpec, Trial
 from cptmarl.training.io import atomic_write_json
+from cptmarl.training.lock import LOCK_FILE, folder_lock
 from cptmarl.training.results import bootstrap
 
 
@@ -131,7 +135,8 @@ def validate_trials(spec: SweepSpec, out_dir: Path, log: Callable[[str], None]) 
 
 
 def collect(spec: SweepSpec, out_dir: Path, errors: dict[str, str]) -> list[TrialResult]:
-    """Read every trial's run directory (no Ray needed) into :class:`TrialResult` records."""
+    """Read every trial's run directory (no Ray needed) into
+    [`TrialResult`][cptmarl.sweeps.report.TrialResult] records."""
     needs_eval = metrics_mod.needs_evaluation(spec.metrics)
     results = []
     for t in spec.trials:
@@ -157,9 +162,11 @@ def write_outputs(
     command: str = "",
     wall_s: float | None = None,
 ) -> list[TrialResult]:
-    """results.csv, status.json, figures and summary.md from the run directories."""
+    """status.json, figures, summary.md and, last, results.csv from the run directories.
+
+    ``results.csv`` is the sweep's results table: written last and atomically, so that a
+    folder with it has every other output of the same call (or of an earlier one)."""
     results = collect(spec, out_dir, errors)
-    write_results_csv(spec, results, out_dir / "results.csv")
     atomic_write_json(
         out_dir / "status.json",
         {r.name: {"status": r.status, "error": r.error} for r in results},
@@ -167,6 +174,7 @@ def write_outputs(
     done = [r for r in results if r.status == "finished"]
     paths = figures(spec, done, out_dir / "figures") if done else []
     write_summary(spec, results, out_dir / "summary.md", paths, command, wall_s)
+    write_results_csv(spec, results, out_dir / "results.csv")
     return results
 
 
@@ -181,27 +189,36 @@ def run_sweep(
     evaluate_fn: Callable | None = None,
     command: str = "",
     log: Callable[[str], None] = print,
+    resume: bool = False,
 ) -> SweepResult:
     """Validate ``spec``, run its unfinished trials as Ray Tune trials, write the results.
 
     Args:
-        spec: the parsed sweep (:func:`cptmarl.sweeps.spec.load_sweep`).
+        spec: the parsed sweep ([`load_sweep`][cptmarl.sweeps.spec.load_sweep]).
         out_dir: the sweep directory (see the module docstring); reuse it to resume.
         address: a Ray cluster to join (``HOST:PORT``); default: a local Ray instance.
         max_concurrent: at most this many trials at once (default: as the CPUs allow).
         retries: reruns of a failing trial (default: the file's ``retries``, else 1).
         num_cpus: CPUs of the local Ray instance (default: the machine's cores).
-        train_fn, evaluate_fn: replace :func:`~cptmarl.training.runner.train` and
-            :func:`~cptmarl.training.evaluate.evaluate` (picklable; used by tests).
-        command: the command line, recorded in summary.md.
+        train_fn, evaluate_fn: replace [`train`][cptmarl.training.runner.train] and
+            [`evaluate`][cptmarl.training.evaluate.evaluate] (picklable; used by tests).
+        command: the command line, recorded in summary.md and in the folder's lock.
+        resume: insist that ``out_dir`` holds an earlier sweep (``--resume``); without it an
+            earlier sweep there is continued all the same.
+
+    While it runs, ``out_dir`` holds a lock naming this process: a second sweep (or train or
+    reproduce) aimed at it is refused (see [`folder_lock`][cptmarl.training.lock.folder_lock]).
     """
     from cptmarl.sweeps.ray_backend import import_ray, run_calls
 
     t0 = time.perf_counter()
     import_ray()  # the one-line "install the extra" error before any work
     out_dir = Path(out_dir)
+    if resume and not (out_dir / "sweep.json").is_file():
+        raise UserError(f"--resume: {str(out_dir)!r} holds no sweep to continue (no sweep.json)")
+    entries = [p for p in out_dir.iterdir() if p.name != LOCK_FILE] if out_dir.is_dir() else []
     if out_dir.exists() and not (
-        out_dir.is_dir() and (not any(out_dir.iterdir()) or (out_dir / "sweep.json").exists())
+        out_dir.is_dir() and (not entries or (out_dir / "sweep.json").exists())
     ):
         raise UserError(
             f"--out {str(out_dir)!r} is neither new, empty nor an earlier sweep's directory "
@@ -217,53 +234,55 @@ def run_sweep(
         from cptmarl.sweeps.ray_backend import check_address
 
         check_address(address)
-    configs = validate_trials(spec, out_dir, log)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(
-        out_dir / "sweep.json",
-        {
-            "name": spec.name,
-            "file": spec.source,
-            "trials": [{"name": t.name, "params": t.params} for t in spec.trials],
-        },
-    )
-    needs_eval = metrics_mod.needs_evaluation(spec.metrics)
-    pending: list[tuple[Trial, Any]] = [
-        (t, c)
-        for t, c in zip(spec.trials, configs, strict=True)
-        if not is_done(out_dir / "trials" / t.name, needs_eval)
-    ]
-    log(f"sweep: {len(spec.trials) - len(pending)} finished, {len(pending)} to run")
-    errors: dict[str, str] = {}
-    if pending:
-        calls = {
-            t.name: (
-                run_trial,
-                (
-                    t.mapping,
-                    str((out_dir / "trials" / t.name).resolve()),
-                    spec.metrics,
-                    spec.eval_episodes,
-                    train_fn,
-                    evaluate_fn,
-                ),
-                max(c.threads for _, c in pending),
-            )
-            for t, c in pending
-        }
-        outcomes = run_calls(
-            calls,
-            out_dir / "ray",
-            retries=spec.retries if retries is None else retries,
-            max_concurrent=max_concurrent,
-            address=address,
-            num_cpus=num_cpus,
-            log=log,
+    configs = validate_trials(spec, out_dir, log)  # reads only: a bad file leaves no folder
+    with folder_lock(out_dir, command or None):
+        atomic_write_json(
+            out_dir / "sweep.json",
+            {
+                "name": spec.name,
+                "file": spec.source,
+                "trials": [{"name": t.name, "params": t.params} for t in spec.trials],
+                # for `cptmarl check`, which reads folders without knowing the metrics
+                "needs_evaluation": metrics_mod.needs_evaluation(spec.metrics),
+            },
         )
-        errors = {n: o.error for n, o in outcomes.items() if o.error}
-        for name, err in errors.items():
-            log(f"trial {name} failed: {err}")
-    wall_s = time.perf_counter() - t0
-    results = write_outputs(spec, out_dir, errors, command, wall_s)
-    log(f"results: {out_dir / 'results.csv'}  summary: {out_dir / 'summary.md'}")
-    return SweepResult(out_dir, results, [t.name for t, _ in pending], wall_s)
+        needs_eval = metrics_mod.needs_evaluation(spec.metrics)
+        pending: list[tuple[Trial, Any]] = [
+            (t, c)
+            for t, c in zip(spec.trials, configs, strict=True)
+            if not is_done(out_dir / "trials" / t.name, needs_eval)
+        ]
+        log(f"sweep: {len(spec.trials) - len(pending)} finished, {len(pending)} to run")
+        errors: dict[str, str] = {}
+        if pending:
+            calls = {
+                t.name: (
+                    run_trial,
+                    (
+                        t.mapping,
+                        str((out_dir / "trials" / t.name).resolve()),
+                        spec.metrics,
+                        spec.eval_episodes,
+                        train_fn,
+                        evaluate_fn,
+                    ),
+                    max(c.threads for _, c in pending),
+                )
+                for t, c in pending
+            }
+            outcomes = run_calls(
+                calls,
+                out_dir / "ray",
+                retries=spec.retries if retries is None else retries,
+                max_concurrent=max_concurrent,
+                address=address,
+                num_cpus=num_cpus,
+                log=log,
+            )
+            errors = {n: o.error for n, o in outcomes.items() if o.error}
+            for name, err in errors.items():
+                log(f"trial {name} failed: {err}")
+        wall_s = time.perf_counter() - t0
+        results = write_outputs(spec, out_dir, errors, command, wall_s)
+        log(f"results: {out_dir / 'results.csv'}  summary: {out_dir / 'summary.md'}")
+        return SweepResult(out_dir, results, [t.name for t, _ in pending], wall_s)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import errno
 import io
 import json
 import os
@@ -12,19 +13,46 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from cptmarl.errors import UserError
+
+
+class WriteFailed(UserError):
+    """A file could not be written (full disk, unwritable folder, ...): one line naming it."""
+
+
+def write_failed(path: Path, exc: OSError) -> WriteFailed:
+    """The one-line error for a failed write of ``path`` (nothing half-written is left)."""
+    why = exc.strerror or str(exc) or type(exc).__name__
+    code = errno.errorcode.get(exc.errno, "") if exc.errno else ""
+    return WriteFailed(
+        f"cannot write {str(path)!r}: {why}{f' ({code})' if code else ''}; nothing half-written "
+        "was left there: free space (or make the folder writable) and run the same command "
+        "with --resume"
+    )
+
 
 def _atomic_write(path: Path, write: Callable[[BinaryIO], None]) -> None:
+    """Write ``path`` through a temporary file in its folder, fsync'd, then renamed over it:
+    readers see the old file or the new one, never part of one. Any OSError (ENOSPC, EACCES,
+    EROFS, ...) becomes a one-line [`WriteFailed`][cptmarl.training.io.WriteFailed] naming
+    ``path``, with the temporary file removed."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp: str | None = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+    except OSError as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        raise write_failed(path, exc) from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
 
 
@@ -51,7 +79,17 @@ def atomic_write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict[str
 def atomic_torch_save(path: Path, obj: Any) -> None:
     import torch
 
-    _atomic_write(path, lambda f: torch.save(obj, f))
+    def write(f: BinaryIO) -> None:
+        try:
+            torch.save(obj, f)
+        except RuntimeError as exc:
+            # torch's zip writer reports a failed f.write (e.g. ENOSPC) as a RuntimeError
+            cause = exc.__cause__ or exc.__context__
+            if isinstance(cause, OSError):
+                raise cause from None
+            raise
+
+    _atomic_write(path, write)
 
 
 # ----------------------------------------------------------------------------- checkpoints
@@ -74,8 +112,6 @@ def save_checkpoint(path: Path, kind: str, state: dict[str, Any]) -> None:
 
 def latest_policy(run_dir: Path) -> Path:
     """The newest ``checkpoints/policy_iter_*.pt`` of a run directory (UserError if none)."""
-    from cptmarl.errors import UserError
-
     policies = sorted((Path(run_dir) / "checkpoints").glob("policy_iter_*.pt"))
     if not policies:
         raise UserError(f"{str(run_dir)!r} has no checkpoints/policy_iter_*.pt; train it first")
@@ -111,8 +147,6 @@ def load_checkpoint(path: str | Path, device: Any = "cpu") -> dict[str, Any]:
     import pickle
 
     import torch
-
-    from cptmarl.errors import UserError
 
     path = Path(path)
     if path.is_dir():
