@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from cptmarl.errors import UserError
+from cptmarl.training.io import write_failed
 
 LOCK_FILE = "cptmarl.lock"
 
@@ -145,8 +146,11 @@ def acquire(
             holds this folder's lock or an ancestor folder's.
     """
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     path = folder / LOCK_FILE
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_failed(path, exc) from None
     ancestor = _live_ancestor(folder)
     if ancestor is not None:
         raise UserError(
@@ -162,7 +166,11 @@ def acquire(
         "token": uuid.uuid4().hex,
     }
     for _ in range(5):  # each round either wins, refuses, or lost a race for a stale lock
-        if _create(path, holder):
+        try:
+            created = _create(path, holder)
+        except OSError as exc:  # an unwritable folder, a full disk
+            raise write_failed(path, exc) from None
+        if created:
             return holder
         current = read_lock(path)
         if current is None:
