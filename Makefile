@@ -11,7 +11,7 @@ LATEST     ?= .venv-latest
 LATEST_BIN := $(LATEST)/bin
 TORCH      := torch==2.13.0
 
-.PHONY: demo test docs test-latest lock lint format bench bench-peers bench-gpu clean
+.PHONY: demo test test-slow docs test-latest lock lint format bench bench-peers bench-gpu clean
 
 $(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	OMP_NUM_THREADS=1 $(BIN)/pytest
+
+# The slow tests (long learning checks; Ray on a simulated cluster, killed drivers: see
+# docs/sweeps.md). Not part of `make test`; CI may skip them.
+test-slow: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow
 
 # The docs site (mkdocs.yml: docs/*.md and the API reference from the docstrings) into site/;
 # --strict: any warning (a broken link, a docstring mkdocstrings cannot read) fails the build.
