@@ -58,6 +58,7 @@ BASE: dict[tuple[str, ...], tuple[list[str], dict[str, list[str]]]] = {
     ("presets",): ([], {}),
     ("reproduce",): ([], {"--profile": ["tiny"], "--only": ["fig5"], "--out": ["{tmp}/rep"]}),
     ("sweep",): (["{tiny_sweep}"], {"--out": ["{tmp}/sweep"]}),
+    ("check",): (["{run}"], {}),
     ("fit",): (
         [],
         {"--data": ["tk92-table3"], "--bootstrap": ["0"], "--out": ["{tmp}/fit"], "--quiet": []},
@@ -117,6 +118,7 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
     (("sweep",), "--num-cpus"): ["0"],
     (("sweep",), "--seeds"): ["1 1", "-1"],
     (("sweep",), "--retries"): ["-1"],
+    (("check",), "dir"): ["{tmp}/missing", "{file}", "{tmp}", ""],
     **{
         (cmd, flag): values
         for cmd in (("fit",), ("fit", "recover"))

@@ -120,6 +120,8 @@ def run(args: argparse.Namespace) -> int:
         print(yamlio.dumps(config.to_dict()), end="")
         return 0
     out = args.out
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {str(out)!r} is a file, not a run directory")
     if not args.resume and out.is_dir() and any(p.name != LOCK_FILE for p in out.iterdir()):
         raise UserError(
             f"run directory {str(out)!r} is not empty; pass --resume to continue "
