@@ -577,3 +577,42 @@ def test_parallel_runs_start_longest_first(tmp_path, monkeypatch):
     tasks = [task("kept", 500, True), task("short", 10), task("long", 90), task("mid", 40)]
     rp._run_parallel(tasks, (None, None, None), 2, lambda m: None)
     assert submitted == ["long", "mid", "short", "kept"]  # kept runs cost nothing: last
+
+
+def test_a_full_disk_at_the_report_stops_in_one_line_and_resume_finishes(tmp_path, monkeypatch):
+    """ENOSPC while report.md is written: one line naming it, no half-written report, the
+    manifest still unfinished; --resume after space is freed trains nothing and finishes."""
+    import errno
+    import os
+
+    from cptmarl.training import io as io_mod
+
+    real_fsync = os.fsync
+
+    def full(fd):
+        if Path(os.readlink(f"/proc/self/fd/{fd}")).name.startswith(".report.md."):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real_fsync(fd)
+
+    if not Path("/proc/self/fd").is_dir():
+        pytest.skip("needs /proc/self/fd to see which file is written")
+    monkeypatch.setattr(io_mod.os, "fsync", full)
+    with pytest.raises(UserError) as exc:
+        _run(tmp_path, profile="quick", seeds=2, only="fig5")
+    text = str(exc.value)
+    assert f"cannot write {str(tmp_path / 'report.md')!r}: No space left on device" in text
+    assert "\n" not in text and "--resume" in text
+    assert not (tmp_path / "report.md").exists() and not list(tmp_path.rglob("*.tmp"))
+    assert json.loads((tmp_path / "reproduce.json").read_text())["finished"] is False
+    assert not (tmp_path / "cptmarl.lock").exists()
+    monkeypatch.undo()
+    result, train, ev = _run(tmp_path, profile="quick", seeds=2, only="fig5", resume=True)
+    assert train.calls == [] and ev.calls == []  # every run was kept
+    assert json.loads((tmp_path / "reproduce.json").read_text())["finished"] is True
+    assert result.report_md.is_file()
+
+
+def test_resume_needs_an_earlier_reproduction(tmp_path):
+    with pytest.raises(UserError, match="holds no reproduction to continue"):
+        rp.reproduce(tmp_path / "new", profile="tiny", resume=True, log=lambda m: None)
+    assert not (tmp_path / "new").exists()
