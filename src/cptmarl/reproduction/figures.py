@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 from cptmarl.reproduction import findings as fnd  # noqa: E402
 from cptmarl.reproduction import stats  # noqa: E402
 from cptmarl.reproduction.stats import RunData  # noqa: E402
+from cptmarl.training.io import atomic_savefig  # noqa: E402
 
 #: File stem of each figure (``<stem>.png`` and ``<stem>.pdf``).
 FIGURE_FILES = {
@@ -89,7 +90,7 @@ def _save(fig, out_dir: Path, fig_id: str) -> list[Path]:
     paths = []
     for ext in ("png", "pdf"):
         path = out_dir / f"{stem}.{ext}"
-        fig.savefig(path, dpi=120, bbox_inches="tight")
+        atomic_savefig(fig, path, dpi=120, bbox_inches="tight")
         paths.append(path)
     plt.close(fig)
     return paths

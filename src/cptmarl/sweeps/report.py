@@ -24,7 +24,7 @@ import numpy as np
 
 from cptmarl.sweeps import metrics as metrics_mod
 from cptmarl.sweeps.spec import SweepSpec
-from cptmarl.training.io import atomic_write_csv, atomic_write_text
+from cptmarl.training.io import atomic_savefig, atomic_write_csv, atomic_write_text
 from cptmarl.training.results import BOOT_SEED, LEVEL, N_BOOT, Estimate
 
 
@@ -114,7 +114,7 @@ def _save(fig, out_dir: Path, stem: str) -> list[Path]:
     paths = []
     for ext in ("png", "pdf"):
         p = out_dir / f"{stem}.{ext}"
-        fig.savefig(p, dpi=150, bbox_inches="tight")
+        atomic_savefig(fig, p, dpi=150, bbox_inches="tight")
         paths.append(p)
     plt.close(fig)
     return paths

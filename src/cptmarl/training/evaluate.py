@@ -86,7 +86,9 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
             "metrics@end": {k: float(v[j].mean()) for k, v in end_metrics.items()},
         }
     out = run_dir / "eval"
-    atomic_write_json(out / "summary.json", summary)
+    # summary.json marks the evaluation done (sweeps and reproduce skip an evaluated run), so
+    # it is written last, with what it held before the CSV paths were added to the return value
+    on_disk = dict(summary)
     if config.env == "auction":
         rows = bid_function_rows(learner, envs.envs[0], config.seeds, names)
         atomic_write_csv(out / "bids.csv", ["seed", "agent", "value", "bid"], rows)
@@ -99,6 +101,7 @@ def evaluate(run_dir: Path, episodes: int = 10, render_dir: Path | None = None) 
         rows = casino_policy_rows(learner, envs.envs[0], config.seeds, names)
         atomic_write_csv(out / "policy.csv", list(rows[0]), rows)
         summary["policy_csv"] = str(out / "policy.csv")
+    atomic_write_json(out / "summary.json", on_disk)
     return summary
 
 

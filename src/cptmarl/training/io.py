@@ -76,6 +76,13 @@ def atomic_write_csv(path: Path, columns: Sequence[str], rows: Sequence[dict[str
     atomic_write_text(path, buf.getvalue())
 
 
+def atomic_savefig(fig: Any, path: Path, **savefig_kwargs: Any) -> None:
+    """A matplotlib figure saved atomically, in the format of ``path``'s suffix (png, pdf)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=Path(path).suffix.lstrip("."), **savefig_kwargs)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
 def atomic_torch_save(path: Path, obj: Any) -> None:
     import torch
 
