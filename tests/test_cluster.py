@@ -13,7 +13,8 @@ checkpoints is trained from scratch again: the rows up to its last checkpoint ke
 original wall times after the resume.
 
 Run with ``make test-slow`` (``pytest -m slow``); CPU is scarce, so they are not in the
-default suite. About 3-6 minutes each on 2 loaded cores.
+default suite. Measured on 2 cores shared with other work: 80 s (full disk) to 450 s
+(the reproduction), 17 min for all four.
 """
 
 from __future__ import annotations

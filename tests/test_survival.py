@@ -163,7 +163,7 @@ def test_only_one_of_several_processes_racing_for_a_lock_wins(tmp_path):
         "    acquire(sys.argv[1], command='racer')\n"
         "except UserError:\n"
         "    sys.exit(3)\n"
-        "time.sleep(3)\n"
+        "time.sleep(2)\n"
     )
     # a stale lock to take over makes the race harder: every racer finds it dead
     _write_lock(tmp_path, pid=_dead_pid())
