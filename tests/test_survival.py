@@ -227,6 +227,51 @@ def test_a_full_disk_stops_in_one_line_and_resume_completes(
     assert check_folder(out).problems == []
 
 
+@pytest.fixture
+def small_disk(tmp_path):
+    """A real 96 KiB tmpfs (the tiny run needs ~140 KB), where this machine lets us mount one
+    (root on Linux); skipped elsewhere, where the injected ENOSPC above stands in for it."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = ["mount", "-t", "tmpfs", "-o", "size=96k", "tmpfs", str(disk)]
+    try:
+        done = subprocess.run(mount, capture_output=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        pytest.skip("cannot run mount here")
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here: {done.stderr.decode().strip()[:80]}")
+    try:
+        yield disk
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True, timeout=30)
+
+
+def test_a_really_full_disk_then_more_space_and_resume(
+    small_disk, config_file, reference_run, capsys
+):
+    out = small_disk / "run"
+    code = main(["train", "--config", str(config_file), "--out", str(out), "--quiet"])
+    line = _one_line(capsys.readouterr().err)
+    assert code == 2
+    assert f"cannot write '{out}/" in line and "No space left on device (ENOSPC)" in line
+    assert not (out / "finished.json").exists()
+    _no_temporary_files(out)
+    for kept in out.rglob("*.pt"):  # whatever checkpoint is there is whole
+        io_mod.load_checkpoint(kept)
+    remount = ["mount", "-o", "remount,size=4m", str(small_disk)]  # space freed
+    assert subprocess.run(remount, capture_output=True, timeout=30).returncode == 0
+    assert main(["train", "--config", str(config_file), "--out", str(out), "--resume"]) == 0
+    assert _rows(out / "metrics.csv") == _rows(reference_run / "metrics.csv")
+    assert check_folder(out).problems == []
+
+    read_only = ["mount", "-o", "remount,ro", str(small_disk)]
+    assert subprocess.run(read_only, capture_output=True, timeout=30).returncode == 0
+    capsys.readouterr()
+    code = main(["train", "--config", str(config_file), "--out", str(small_disk / "new")])
+    line = _one_line(capsys.readouterr().err)
+    assert code == 2 and str(small_disk / "new") in line and "Read-only file system" in line
+
+
 def test_an_unwritable_folder_stops_in_one_line(tmp_path, config_file, capsys, monkeypatch):
     out = tmp_path / "run"
 
