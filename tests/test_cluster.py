@@ -13,8 +13,8 @@ checkpoints is trained from scratch again: the rows up to its last checkpoint ke
 original wall times after the resume.
 
 Run with ``make test-slow`` (``pytest -m slow``); CPU is scarce, so they are not in the
-default suite. Measured on 2 cores shared with other work: 80 s (full disk) to 450 s
-(the reproduction), 17 min for all four.
+default suite. Measured on 2 cores: 20 s (full disk) to 100 s (the reproduction), 4.5 min
+for all four, when quiet; 80 s to 450 s, 17 min, while other suites ran beside them.
 """
 
 from __future__ import annotations
