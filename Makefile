@@ -37,6 +37,11 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow -n $(TEST_WORKERS) --dist loadscope
 
+# The slow tests (long learning checks; Ray on a simulated cluster, killed drivers: see
+# docs/sweeps.md). Not part of `make test`; CI may skip them.
+test-slow: $(STAMP)
+	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow
+
 # The docs site (mkdocs.yml: docs/*.md and the API reference from the docstrings) into site/;
 # --strict: any warning (a broken link, a docstring mkdocstrings cannot read) fails the build.
 docs: $(STAMP)
