@@ -142,15 +142,8 @@ def cycles_within_packages(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-#: Circles known and waiting for their owner (each a set of modules). ``cptmarl.fit.bruhin``
-#: imports ``cptmarl.fit.data``, whose loader imports the Bruhin reader back lazily (issue 41's,
-#: on main when this test was written); listed here so that no new circle goes unnoticed.
-KNOWN_CYCLES = [{"cptmarl.fit.bruhin", "cptmarl.fit.data"}]
-
-
 def test_no_import_cycle_inside_a_package():
-    found = cycles_within_packages(import_graph())
-    assert [c for c in found if set(c) not in KNOWN_CYCLES] == []
+    assert cycles_within_packages(import_graph()) == []
 
 
 def test_the_cycle_check_finds_a_circle():
@@ -163,13 +156,9 @@ def test_the_cycle_check_finds_a_circle():
 
 
 def test_no_source_file_over_600_lines():
-    # the files still waiting for their split (issue 45), each to shrink, none to grow
-    waiting = {"theory/casino.py": 807, "fit/fitting.py": 793, "reproduction/findings.py": 683}
-    waiting.update({"training/runner.py": 656, "agents/maddpg.py": 622})
     for path in PACKAGE.rglob("*.py"):
-        rel = str(path.relative_to(PACKAGE))
         lines = len(path.read_text().splitlines())
-        assert lines <= waiting.get(rel, 600), f"{rel} has {lines} lines"
+        assert lines <= 600, f"{path.relative_to(PACKAGE)} has {lines} lines: split it by its jobs"
 
 
 def test_every_module_has_a_layer():

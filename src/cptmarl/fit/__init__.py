@@ -28,7 +28,6 @@ from cptmarl.fit.bruhin import read_bruhin2010
 from cptmarl.fit.data import (
     FitData,
     Lotteries,
-    load_data,
     read_ce_csv,
     read_choice_csv,
     read_choices13k,
@@ -37,6 +36,7 @@ from cptmarl.fit.data import (
 )
 from cptmarl.fit.fitting import FitResult, fit
 from cptmarl.fit.likelihood_fit import fit_likelihood
+from cptmarl.fit.loading import load_data
 from cptmarl.fit.mixture import MixtureResult, fit_mixture
 from cptmarl.fit.models import ModelSpec, predict
 from cptmarl.fit.profile import load_fit_params, load_population

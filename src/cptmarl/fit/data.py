@@ -13,7 +13,7 @@ Readers: [`tk92_table3`][cptmarl.fit.data.tk92_table3] (built in),
 [`read_ce_csv`][cptmarl.fit.data.read_ce_csv],
 [`read_choice_csv`][cptmarl.fit.data.read_choice_csv],
 [`read_choices13k`][cptmarl.fit.data.read_choices13k] (Peterson et al. 2021), and
-[`load_data`][cptmarl.fit.data.load_data], which picks one from the
+[`load_data`][cptmarl.fit.loading.load_data] (in `cptmarl.fit.loading`), which picks one from the
 command line's ``--data``/``--kind``/``--format``. Every problem with a file is a one-line
 [`UserError`][cptmarl.errors.UserError] naming the file, the line and the value.
 
@@ -482,60 +482,6 @@ def read_choices13k(folder: str | Path, *, all_problems: bool = False) -> FitDat
             "decision-making, Science 372:1209-1214 (Choices13k)"
         ),
     )
-
-
-def load_data(
-    data: str | Path, kind: str | None = None, fmt: str | None = None, *, all_problems=False
-) -> FitData:
-    """The data set ``--data`` names, of ``--kind`` (inferred when None) in ``--format``.
-
-    Args:
-        data: a built-in name (``tk92-table3``), a CSV file, or a Choices13k folder.
-        kind: ``"ce"`` or ``"choice"``; None infers it from the data (the built-in table and
-            Choices13k; a CSV by its columns: ``ce`` or ``b_rate``/``b_count``).
-        fmt: ``"csv"``, ``"choices13k"`` or ``"bruhin2010"`` (a file of Bruhin et al. 2010,
-            or a folder of them: [`read_bruhin2010`][cptmarl.fit.bruhin.read_bruhin2010]);
-            None: ``choices13k`` for a folder holding its two files, ``csv`` otherwise.
-        all_problems: Choices13k only: keep every row (see
-            [`read_choices13k`][cptmarl.fit.data.read_choices13k]).
-
-    Raises:
-        UserError: an unknown kind or format, a kind the data is not, or any problem the
-            readers find.
-    """
-    if kind is not None and kind not in KINDS:
-        raise UserError(f"unknown kind {kind!r}; choose one of {', '.join(KINDS)}")
-    if fmt is not None and fmt not in FORMATS:
-        raise UserError(f"unknown format {fmt!r}; choose one of {', '.join(FORMATS)}")
-    text = str(data)
-    if text in BUILTIN:
-        if fmt == "choices13k":
-            raise UserError(f"{text} is a built-in CE table, not a Choices13k folder")
-        found = tk92_table3()
-    else:
-        path = Path(text)
-        if fmt is None:
-            has_c13k = path.is_dir() and all((path / f).is_file() for f in C13K_FILES)
-            fmt = "choices13k" if has_c13k else "csv"
-        if fmt == "choices13k":
-            found = read_choices13k(path, all_problems=all_problems)
-        elif fmt == "bruhin2010":
-            from cptmarl.fit.bruhin import read_bruhin2010  # (it imports this module)
-
-            found = read_bruhin2010(path)
-        else:
-            if not path.exists() and not path.suffix:
-                raise UserError(
-                    f"--data {text!r}: no such file, and not a built-in data set "
-                    f"({', '.join(BUILTIN)})"
-                )
-            found = _read_csv_of_kind(path, kind)
-    if kind is not None and found.kind != kind:
-        raise UserError(
-            f"--kind {kind} does not fit {found.source!r}, which holds {found.kind} data "
-            f"(drop --kind, or use --kind {found.kind})"
-        )
-    return found
 
 
 def _read_csv_of_kind(path: Path, kind: str | None) -> FitData:

@@ -154,8 +154,8 @@ def learned_epsilon(
     from cptmarl.errors import UserError
     from cptmarl.training.evaluate import load_trained
     from cptmarl.training.io import latest_policy, load_checkpoint
-    from cptmarl.training.trainer import Trainer
     from cptmarl.training.seed_envs import SeedEnvs
+    from cptmarl.training.trainer import Trainer
 
     if isinstance(fresh, bool) or not isinstance(fresh, int) or fresh < 1:
         raise UserError(f"--br-seeds must be an integer >= 1, got {fresh!r}")
