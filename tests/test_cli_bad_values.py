@@ -59,6 +59,16 @@ BASE: dict[tuple[str, ...], tuple[list[str], dict[str, list[str]]]] = {
     ("reproduce",): ([], {"--profile": ["tiny"], "--only": ["fig5"], "--out": ["{tmp}/rep"]}),
     ("sweep",): (["{tiny_sweep}"], {"--out": ["{tmp}/sweep"]}),
     ("check",): (["{run}"], {}),
+    ("verify",): (
+        ["{run}"],
+        {
+            "--samples": ["10"],
+            "--n-obs": ["2"],
+            "--n-actions": ["3"],
+            "--threads": ["1"],
+            "--out": ["{tmp}/verify"],
+        },
+    ),
     ("fit",): (
         [],
         {"--data": ["tk92-table3"], "--bootstrap": ["0"], "--out": ["{tmp}/fit"], "--quiet": []},
@@ -123,6 +133,23 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
     (("sweep",), "--seeds"): ["1 1", "-1"],
     (("sweep",), "--retries"): ["-1"],
     (("check",), "dir"): ["{tmp}/missing", "{file}", "{tmp}", ""],
+    (("verify",), "run_dir"): ["{tmp}/missing", "{file}", "{tmp}", ""],
+    (("verify",), "--as"): [
+        "tk93",
+        "{alpha: -1, beta: 1, lam: 1, gamma: 1, delta: 1}",
+        "{alpha: [",
+        "{policy: bne}",
+        "{tmp}/missing.json",
+        "",
+    ],
+    (("verify",), "--agents"): ["2", "0 7"],
+    (("verify",), "--out"): ["{file}", ""],
+    (("verify",), "--samples"): ["0", HUGE],
+    (("verify",), "--n-obs"): ["0", HUGE],
+    (("verify",), "--n-actions"): ["1", HUGE],
+    (("verify",), "--iterations"): ["0", HUGE],
+    (("verify",), "--br-seeds"): ["0", HUGE],
+    (("verify",), "--threads"): ["0", HUGE],
     **{
         (cmd, flag): values
         for cmd in (("fit",), ("fit", "recover"))

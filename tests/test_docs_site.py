@@ -70,12 +70,6 @@ def test_no_assets_from_the_network(site):
 RAW_ROLE = re.compile(r":(?:func|class|mod|meth|attr|data|exc|obj):(?:`|<code>)")
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 45: the docstrings of cptmarl.cpt, cptmarl.fit, cptmarl.agents, cptmarl.sweeps "
-    "and training/{config,runner}.py still hold reST roles (their issues convert them); remove "
-    "this mark when the test passes",
-)
 def test_no_raw_rest_role_in_the_built_pages(site):
     """Cross-references are written as mkdocstrings resolves them ([`name`][path]); a reST role
     left in a docstring would show literally on the page."""

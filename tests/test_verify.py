@@ -164,7 +164,7 @@ def test_verify_bad_input(tiny_auction_run, tmp_path):
         verify_run(
             tiny_auction_run, threads=1, agents=[1], judge="tk92", method="exact", samples=20
         )
-    with pytest.raises(UserError, match="--samples must be an integer >= 10"):
+    with pytest.raises(UserError, match=r"--samples must be an integer in \[10, 1000000\]"):
         verify_run(tiny_auction_run, threads=1, samples=3)
 
 
@@ -226,9 +226,9 @@ def test_cli_verify_one_line_errors(tiny_auction_run, capsys):
     err = capsys.readouterr().err
     assert "alpha" in err and err.count("\n") == 1
     assert main(["verify", run, "--samples", "1e0"]) == 2
-    assert "--samples must be an integer >= 10" in capsys.readouterr().err
+    assert "--samples must be an integer in [10, 1000000]" in capsys.readouterr().err
     assert main(["verify", run, "--threads", "0"]) == 2
-    assert "--threads must be an integer >= 1" in capsys.readouterr().err
+    assert "--threads must be an integer in [1, 256]" in capsys.readouterr().err
 
 
 def test_learned_best_responses_face_the_run_and_warm_start_from_it(tiny_auction_run):

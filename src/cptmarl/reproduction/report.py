@@ -190,7 +190,7 @@ def cost_lines(rep) -> list[str]:
 
 
 def build_blocks(rep) -> list[Block]:
-    """The report's content; ``rep`` is a :class:`cptmarl.reproduction.reproduce.Reproduction`."""
+    """The report's content; ``rep`` is a ``cptmarl.reproduction.reproduce.Reproduction``."""
 
     b: list[Block] = []
     b.append(("h", 1, "cptmarl reproduction report"))

@@ -3,7 +3,7 @@
 Two kinds of metric names:
 
 * a ``metrics.csv`` column, e.g. ``reward/mean`` or ``env/coverage@end``: per seed, the mean of
-  the column over the last tenth of the iterations (:func:`cptmarl.training.results.final_slice`);
+  the column over the last tenth of the iterations (``cptmarl.training.results.final_slice``);
 * ``bid_shading`` (auction): per seed, ``sum_v bid(v) / sum_v v`` over the values
   ``v = 0 .. v_max`` of the noise-free bid function in ``eval/bids.csv`` (for ``bid = k v`` it is
   ``k``; high values, whose bids decide the auction, weigh more than low ones), averaged over all

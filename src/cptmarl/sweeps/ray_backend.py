@@ -7,8 +7,8 @@ reported with a one-line error; it never stops the other trials. Resuming is the
 business: their run directories hold exact checkpoints, so a retried or re-launched call just
 continues from disk (Tune's own experiment restore is not used, see docs/sweeps.md).
 
-Ray is an optional extra (``pip install 'cptmarl[ray]'``); without it :func:`import_ray`
-raises a one-line :class:`UserError` naming the extra.
+Ray is an optional extra (``pip install 'cptmarl[ray]'``); without it ``import_ray``
+raises a one-line ``UserError`` naming the extra.
 """
 
 from __future__ import annotations

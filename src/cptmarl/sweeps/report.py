@@ -2,7 +2,7 @@
 
 ``results.csv`` has one row per trial: ``trial``, the swept values (one column per key), then
 for each metric ``<metric>:mean``, ``<metric>:lo``, ``<metric>:hi`` (mean over seeds and its 95%
-percentile-bootstrap CI, :func:`cptmarl.training.results.bootstrap`), then ``n_seeds``,
+percentile-bootstrap CI, ``cptmarl.training.results.bootstrap``), then ``n_seeds``,
 ``train_s``, ``status`` (finished / failed / pending) and ``error``.
 
 Figures: for each pair of grid keys with at least two values each and each metric, a heatmap

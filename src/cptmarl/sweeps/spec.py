@@ -1,6 +1,6 @@
 """Sweep files: a base config, a grid and/or random draws over config keys, and the metrics.
 
-A sweep file is YAML (read with :func:`cptmarl.training.config.read_yaml`)::
+A sweep file is YAML (read with ``cptmarl.training.config.read_yaml``)::
 
     name: auction-lambda-gamma          # optional; default: the file's stem
     base: auction-cpt                   # a preset name, a config file, or a config mapping
@@ -18,7 +18,7 @@ A sweep file is YAML (read with :func:`cptmarl.training.config.read_yaml`)::
     retries: 1                          # optional: reruns of a failing trial
 
 A key addresses a config value as ``cptmarl train --set`` does (one parser,
-:mod:`cptmarl.training.config_keys`): ``nu``; a nested one with dots, ``env_kwargs.n_bidders``,
+``cptmarl.training.config_keys``): ``nu``; a nested one with dots, ``env_kwargs.n_bidders``,
 ``adaptive.kappa``; a CPT parameter of some agents, ``agents[0].lam``, ``agents[0:3].lam``
 (a Python-style slice) or ``agents[*].lam``; a whole agent profile, ``agents[1]`` (a CPT preset
 name, ``neutral`` or a mapping). When ``agents`` of the base is one profile for all agents it is
@@ -179,7 +179,7 @@ def parse_sweep(
     seeds: list[int] | None = None,
     n_agents_of=None,
 ) -> SweepSpec:
-    """Turn a sweep mapping into a :class:`SweepSpec` (checks the file's shape and keys).
+    """Turn a sweep mapping into a ``SweepSpec`` (checks the file's shape and keys).
 
     Args:
         data: the sweep file's mapping.
@@ -187,7 +187,7 @@ def parse_sweep(
         here: directory that a relative ``base`` config file is looked up in.
         seeds: seeds that override the file's (``--seeds``).
         n_agents_of: ``f(mapping) -> int``, the env's agent count of a config mapping
-            (default: build the env, see :func:`env_agent_count`).
+            (default: build the env, see ``env_agent_count``).
     """
     from cptmarl.training.config import TrainConfig
 

@@ -139,7 +139,7 @@ _ADAPTIVE_FIELDS = {f.name for f in dataclasses.fields(AdaptiveConfig)}
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping (YAML 1.2 numbers, see :mod:`cptmarl.training.yamlio`), turning a
+    """Read a YAML mapping (YAML 1.2 numbers, see ``cptmarl.training.yamlio``), turning a
     missing or malformed file into a one-line UserError."""
     path = Path(path)
     if not path.is_file():
@@ -206,7 +206,7 @@ def _integral(value: Any) -> Any:
 
 
 def build_config(data: Mapping[str, Any]) -> TrainConfig:
-    """Validate a mapping (meta keys allowed) and build a :class:`TrainConfig`."""
+    """Validate a mapping (meta keys allowed) and build a ``TrainConfig``."""
     data = _resolve_base(data)
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
@@ -416,7 +416,7 @@ def _is_real(value: Any) -> bool:
 def parse_override(text: str) -> tuple[str, Any]:
     """``key=value`` with a YAML 1.2 value: ``nu=0.5``, ``lr_actor=3e-4``,
     ``env_kwargs.n_agents=4``, ``agents[0].lam=2.5``, ``agents[*].ref=10`` (the key language of
-    :mod:`cptmarl.training.config_keys`; the key is checked here, its agents when applied)."""
+    ``cptmarl.training.config_keys``; the key is checked here, its agents when applied)."""
     if "=" not in text:
         raise UserError(f"override {text!r} must look like key=value")
     key, raw = text.split("=", 1)
@@ -450,7 +450,7 @@ COMPILE_MIN_UPDATES = 8000
 
 def compiles(config: TrainConfig) -> bool:
     """Whether a run compiles its updates: ``compile`` itself, or for ``auto`` whether the run
-    has at least :data:`COMPILE_MIN_UPDATES` updates."""
+    has at least ``COMPILE_MIN_UPDATES`` updates."""
     if config.compile == "auto":
         return config.iterations * config.updates_per_iteration >= COMPILE_MIN_UPDATES
     return bool(config.compile)
@@ -462,7 +462,7 @@ def load_config(
 ) -> TrainConfig:
     """Build a config from a file path, a preset name, or a mapping, then apply ``overrides``.
 
-    Override keys are in the key language of :mod:`cptmarl.training.config_keys`
+    Override keys are in the key language of ``cptmarl.training.config_keys``
     (``env_kwargs.n_agents``, ``adaptive.kappa``, ``agents[0].lam``, ``agents[*].ref``); they win
     over the source, and are applied broadest first (``agents`` before ``agents[0].lam``).
     """

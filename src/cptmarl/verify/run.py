@@ -81,6 +81,11 @@ def parse_judge(text: str | None) -> tuple[str, CPTParams] | None:
     from cptmarl.training.agent_profiles import parse_agent
 
     text = text.strip()
+    if not text:
+        raise UserError(
+            "--as is empty; give a preset name (e.g. tk92), neutral, a mapping or a "
+            "fit's params.json"
+        )
     if text.endswith(".json"):
         entry: Any = {"fit": text}
     else:
@@ -184,18 +189,22 @@ def verify_run(
             f"run {str(run_dir)!r} is not finished (no finished.json); finish it with "
             f"cptmarl train --out {run_dir} --resume, then verify it"
         )
-    for name, value, low in (("samples", samples, 10), ("n_obs", n_obs, 1)):
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
-            raise UserError(
-                f"--{name.replace('_', '-')} must be an integer >= {low}, got {value!r}"
-            )
-    if isinstance(n_actions, bool) or not isinstance(n_actions, int) or n_actions < 2:
-        raise UserError(f"--n-actions must be an integer >= 2, got {n_actions!r}")
+    _check_counts(
+        samples=samples,
+        n_obs=n_obs,
+        n_actions=n_actions,
+        iterations=learned_iterations,
+        br_seeds=learned_seeds,
+        threads=threads,
+    )
+    if samples * n_obs > MAX_GRID_COPIES:
+        raise UserError(
+            f"--samples {samples} x --n-obs {n_obs} = {samples * n_obs} env copies; at most "
+            f"{MAX_GRID_COPIES:.0e} (lower one of them)"
+        )
+    if out is not None and Path(out).exists() and not Path(out).is_dir():
+        raise UserError(f"--out {str(out)!r} is a file, not a folder")
     judged = parse_judge(judge)
-    if threads is not None and (
-        isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
-    ):
-        raise UserError(f"--threads must be an integer >= 1, got {threads!r}")
     if kept is not None:  # a committed run: its policy from its evaluation table
         from cptmarl.training.config import load_config
         from cptmarl.training.setup import build
@@ -279,6 +288,30 @@ def verify_run(
     }
     _write(out, rows, by_obs, summary, config)
     return summary
+
+
+#: The settings' ranges: (least, most); the most keeps one call within memory and hours.
+COUNT_RANGES = {
+    "samples": (10, 1_000_000),
+    "n_obs": (1, 10_000),
+    "n_actions": (2, 10_000),
+    "iterations": (1, 1_000_000),
+    "br_seeds": (1, 64),
+    "threads": (1, 256),
+}
+#: The grid's env copies (observations x samples) in one call.
+MAX_GRID_COPIES = 20_000_000
+
+
+def _check_counts(**values: Any) -> None:
+    """One line for the first setting outside its range (None: the default, not checked)."""
+    for name, value in values.items():
+        if value is None:
+            continue
+        low, high = COUNT_RANGES[name]
+        flag = "--" + name.replace("_", "-")
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise UserError(f"{flag} must be an integer in [{low}, {high}], got {value!r}")
 
 
 def _kept_without_checkpoints(run_dir: Path) -> str | None:
