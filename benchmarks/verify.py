@@ -6,7 +6,7 @@ Run from the repository root:
 
 It trains a short `theory-br-cpt` run (a TK92 bidder against a Bayes-Nash bidder, 5 seeds;
 verification costs the same whatever the policy learned, so a few iterations do) and times
-`verify_run` with the grid's defaults (100 values x 201 bids x 1000 samples per set) and with
+`verify_run` with the grid's defaults (100 values x 201 bids x 2500 samples per set) and with
 the exact method, on 1 and 2 threads. Reported per setting: wall and CPU seconds, the largest
 half-width of the seeds' ε_CE CIs, and how far grid and exact lie apart against the grid's CI.
 The targets (issue 40): grid on a 2-bidder auction run of 5 seeds within 60 s on 2 cores at a CI
@@ -78,7 +78,7 @@ def main() -> int:
         f"Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
         "",
         f"Run: `theory-br-cpt` (a TK92 bidder against a Bayes-Nash bidder), {args.seeds} seeds, "
-        "3 iterations. Grid: 100 values x 201 bids, 1000 samples per value and bid in each of the "
+        "3 iterations. Grid: 100 values x 201 bids, 2500 samples per value and bid in each of the "
         "two sample sets. Whole `verify_run` calls (loading the run, writing verify/ and its "
         "figure included). Target: grid <= 60 s on 2 cores, CI half-width <= 0.05 CE units.",
         "",

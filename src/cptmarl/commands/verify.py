@@ -50,8 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--samples",
         type=whole_number,
-        default=1000,
-        help="grid: outcomes per observation and action in each sample set (default 1000)",
+        default=2500,
+        help="grid: outcomes per observation and action in each sample set (default 2500)",
     )
     p.add_argument("--n-obs", type=whole_number, default=100, help="grid: observations")
     p.add_argument("--n-actions", type=whole_number, default=201, help="grid: actions")
@@ -64,7 +64,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--br-seeds",
         type=whole_number,
-        default=3,
+        default=2,
         help="learned: fresh best-response seeds per run seed (one warm-started is added)",
     )
     p.add_argument(

@@ -149,11 +149,11 @@ def verify_run(
     judge: str | None = None,
     method: str = "auto",
     out: Path | None = None,
-    samples: int = 1000,
+    samples: int = 2500,
     n_obs: int = 100,
     n_actions: int = 201,
     learned_iterations: int | None = None,
-    learned_seeds: int = 3,
+    learned_seeds: int = 2,
     threads: int | None = None,
     log: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
