@@ -413,16 +413,32 @@ def _write(out: Path, rows, by_obs, summary, config) -> None:
     """Build the folder beside ``out`` and move it into place (the old one only then goes)."""
     from cptmarl.verify.report import write_figure, write_report
 
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    try:
+    def fill(tmp: Path) -> None:
         atomic_write_csv(tmp / "epsilon.csv", EPSILON_COLUMNS, rows)
         if by_obs:
             atomic_write_csv(tmp / "by_observation.csv", BY_OBS_COLUMNS, by_obs)
         atomic_write_json(tmp / "verify.json", summary)
         figure = write_figure(tmp / "epsilon.png", rows, by_obs)
         write_report(tmp / "report.md", summary, rows, config, figure)
+
+    _write_folder(out, fill)
+
+
+def _staging(out: Path) -> Path:
+    """The folder beside ``out`` where its new contents are built (emptied first)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    return tmp
+
+
+def _write_folder(out: Path, fill: Callable[[Path], None], tmp: Path | None = None) -> None:
+    """``fill(tmp)`` in the staging folder, then the folder moved into place whole (the old
+    ``out`` goes only then); a failed write is one line naming ``out``, and leaves ``out`` as
+    it was."""
+    tmp = tmp or _staging(out)
+    try:
+        fill(tmp)
         old = out.parent / f".{out.name}.old-{os.getpid()}"
         if out.exists():
             os.replace(out, old)
@@ -449,8 +465,7 @@ def verify_reproduction(
     out = Path(out) if out is not None else folder / "verify"
     rows: list[dict[str, Any]] = []
     skipped: list[tuple[str, str]] = []
-    tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
+    tmp = _staging(out)
     for run in runs:
         try:
             summary = verify_run(run, out=tmp / "runs" / run.name, log=log, **options)
@@ -459,17 +474,12 @@ def verify_reproduction(
             log(f"verify: {run.name}: not verified ({exc})")
             continue
         rows.extend({"run": run.name, **r} for r in summary["rows"])
-    try:
-        atomic_write_csv(tmp / "epsilon.csv", ("run", *EPSILON_COLUMNS), rows)
+
+    def fill(tmp: Path) -> None:
         from cptmarl.verify.report import write_reproduction_report
 
+        atomic_write_csv(tmp / "epsilon.csv", ("run", *EPSILON_COLUMNS), rows)
         write_reproduction_report(tmp / "report.md", folder, rows, skipped)
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        if out.exists():
-            os.replace(out, old)
-        os.replace(tmp, out)
-        shutil.rmtree(old, ignore_errors=True)
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise UserError(f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+
+    _write_folder(out, fill, tmp)
     return {"rows": rows, "skipped": skipped, "out": str(out)}
