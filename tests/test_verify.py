@@ -145,6 +145,11 @@ def test_verify_run_writes_epsilon_table(tiny_auction_run):
     assert (out / "by_observation.csv").is_file()
     # the run folder itself is untouched but for verify/
     assert not list(tiny_auction_run.glob(".verify*"))
+    # a verify killed mid-run left its staging folder: the next one removes it
+    dead = tiny_auction_run / ".verify.tmp-999999999"
+    (dead / "runs").mkdir(parents=True)
+    verify_run(tiny_auction_run, threads=1, method="exact", n_obs=5)
+    assert not dead.exists() and (out / "epsilon.csv").is_file()
 
 
 def test_verify_bad_input(tiny_auction_run, tmp_path):

@@ -425,11 +425,26 @@ def _write(out: Path, rows, by_obs, summary, config) -> None:
 
 
 def _staging(out: Path) -> Path:
-    """The folder beside ``out`` where its new contents are built (emptied first)."""
+    """The folder beside ``out`` where its new contents are built (emptied first). Staging
+    folders of verify processes that died (killed mid-run) are removed on the way."""
     out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in out.parent.glob(f".{out.name}.*-*"):
+        pid = stale.name.rsplit("-", 1)[-1]
+        if pid.isdigit() and not _alive(int(pid)):
+            shutil.rmtree(stale, ignore_errors=True)
     tmp = out.parent / f".{out.name}.tmp-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     return tmp
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 def _write_folder(out: Path, fill: Callable[[Path], None], tmp: Path | None = None) -> None:
