@@ -10,7 +10,8 @@ follows its frozen policy of that run seed (``{policy: {checkpoint: RUN, agent: 
 Then, on held-out episodes, the judge's outcome ``endowment + sum_t gamma^t r_t`` (the outcome a
 distributional learner values, ``cpt_outcome: episode``) is drawn for each best-response
 candidate and for the run's own policy, all on the same episode seeds. The best candidate is
-picked on one set of episodes (A) and scored with the policy on an independent set (B):
+picked on one set of episodes (A), the policy itself among the candidates, and scored with the
+policy on an independent set (B):
 
     eps = CPT_B(best) - CPT_B(policy),
 
@@ -46,7 +47,7 @@ class LearnedEpsilon(NamedTuple):
     ci_ce: tuple[float, float]
     epsilon_in_sample: float
     n_samples: int
-    best_candidate: str  # "fresh-r" or "warm"
+    best_candidate: str  # "fresh-r", "warm" or "policy" (no best response beat it on set A)
 
 
 def _profile_entry(params: CPTParams) -> Any:
@@ -196,7 +197,11 @@ def learned_epsilon(
         va = _value(xa_br[s], params)  # [R+1]
         vpa = _value(xa_pol[s], params)
         best = int(va.argmax())
-        x_best, x_pol = xb_br[s, best], xb_pol[s]
+        # the policy itself is a candidate too: where it beats every best response on set A,
+        # nothing better was found and eps is 0
+        keep = bool(vpa >= va[best])
+        x_pol = xb_pol[s]
+        x_best = x_pol if keep else xb_br[s, best]
         vb, vp = _value(x_best, params), _value(x_pol, params)
         idx = torch.randint(episodes, (n_boot, episodes), generator=gen)
         bb, bp = _value(x_best[idx], params), _value(x_pol[idx], params)
@@ -212,7 +217,7 @@ def learned_epsilon(
                 ci_ce=tuple(torch.quantile(ce(bb) - ce(bp), q).tolist()),
                 epsilon_in_sample=float(torch.clamp(va.max() - vpa, min=0.0)),
                 n_samples=episodes,
-                best_candidate="warm" if best == fresh else f"fresh-{best}",
+                best_candidate="policy" if keep else "warm" if best == fresh else f"fresh-{best}",
             )
         )
     return results
