@@ -4,6 +4,7 @@ cost of a fresh run of the profile beside the wall time of the invocations in it
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -11,6 +12,8 @@ from cptmarl.reproduction import findings as fnd
 from cptmarl.reproduction import report, stats
 from cptmarl.reproduction import reproduce as rp
 from cptmarl.reproduction.stats import Estimate
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _run(name: str, walls: list[float], seeds: int = 2) -> stats.RunData:
@@ -107,8 +110,8 @@ def test_previews_are_labelled_in_the_report_and_the_terminal(tmp_path, monkeypa
     first_screen = md.split("## Findings")[0]
     assert "**Preview:** 1 of 2 verdicts" in first_screen
     assert rp.PAPER_REPORT in first_screen
-    assert "| T1 | claim | ✅ **reproduced** (preview) |" in first_screen
-    assert "| F7 | claim | ❌ **not reproduced** |" in first_screen
+    assert "| T1 | claim | ✅ **reproduced** (preview) | reproduced |" in first_screen
+    assert "| F7 | claim | ❌ **not reproduced** |  |" in first_screen
     assert "- auction-neutral: iterations 30 < 200" in md
     htm = report.render_html(report.build_blocks(rep))
     assert "reproduced <small>(preview)</small></td>" in htm
@@ -116,6 +119,40 @@ def test_previews_are_labelled_in_the_report_and_the_terminal(tmp_path, monkeypa
     monkeypatch.setattr(rp, "reproduce", lambda *a, **k: rep)
     assert main(["reproduce", "--profile", "quick", "--out", str(tmp_path / "q")]) == 0
     out = capsys.readouterr().out
-    assert re.search(r"^T1 +reproduced \(preview\) +claim$", out, re.M)
+    # beside a preview, the committed paper profile's verdict (T1 held there)
+    assert re.search(r"^finding +verdict +at the paper budget +claim$", out, re.M)
+    assert re.search(r"^T1 +reproduced \(preview\) +reproduced +claim$", out, re.M)
     assert re.search(r"^F7 +not reproduced +claim$", out, re.M)
     assert "1 of 2 verdicts are previews" in out and rp.PAPER_REPORT in out
+
+
+def test_paper_verdicts_copy_the_committed_profile():
+    """The verdicts a preview is shown beside are the committed paper profile's, finding by
+    finding (the package ships a copy: rerunning the profile means updating both)."""
+    import json
+
+    from cptmarl.reproduction.plan import paper_verdicts
+
+    committed = json.loads((ROOT / "docs" / "reproduction" / "findings.json").read_text())
+    assert paper_verdicts() == {f["id"]: f["verdict"] for f in committed}
+
+
+def test_a_preview_verdict_stands_beside_the_paper_profiles(tmp_path):
+    """A quick run's preview verdicts come with the verdict the committed paper profile reached
+    at the declared budget, in the summary of report.md and report.html."""
+    from cptmarl.reproduction.plan import paper_verdicts
+
+    result = _floor_result()
+    rep = _rep(tmp_path, [], {}, findings=[result])
+    rep.previews = {result.id: ["2 of 40 iterations"]}
+    [row] = report.summary_rows(rep)
+    assert row.preview and row.at_paper_budget == paper_verdicts()[result.id]
+    blocks = report.build_blocks(rep)
+    md = report.render_markdown(blocks, tmp_path)
+    assert f"| {report.AT_PAPER_BUDGET} |" in md
+    line = next(x for x in md.splitlines() if x.startswith(f"| {result.id} |"))
+    assert f"| {row.at_paper_budget} |" in line
+    assert f"<th>{report.AT_PAPER_BUDGET}</th>" in report.render_html(blocks)
+    # without previews the column is not there
+    rep.previews = {}
+    assert report.AT_PAPER_BUDGET not in report.render_markdown(report.build_blocks(rep), tmp_path)

@@ -69,6 +69,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from cptmarl.errors import UserError
+    from cptmarl.reproduction.plan import paper_verdicts
     from cptmarl.reproduction.reproduce import (
         PAPER_REPORT,
         available_cores,
@@ -102,9 +103,14 @@ def run(args: argparse.Namespace) -> int:
         executor=executor,
         resume=args.resume,
     )
+    paper = paper_verdicts() if result.previews else {}
+    if paper:
+        print(f"{'finding':12s} {'verdict':25s} {'at the paper budget':22s} claim")
     for r in result.findings:
-        verdict = r.verdict + (" (preview)" if r.id in result.previews else "")
-        print(f"{r.id:12s} {verdict:25s} {r.claim}")
+        preview = r.id in result.previews
+        verdict = r.verdict + (" (preview)" if preview else "")
+        at_paper = f"{paper.get(r.id, '') if preview else '':22s} " if paper else ""
+        print(f"{r.id:12s} {verdict:25s} {at_paper}{r.claim}")
     counts = ", ".join(f"{k}: {v}" for k, v in sorted(verdict_counts(result.findings).items()))
     if result.previews:
         print(

@@ -118,6 +118,18 @@ BUDGET_KEYS = (
 PAPER_REPORT = "docs/reproduction/report.md"
 
 
+def paper_verdicts() -> dict[str, str]:
+    """Each finding's verdict in the committed paper profile (at the declared budgets), from
+    ``paper_verdicts.json`` (a copy of [`PAPER_REPORT`][cptmarl.reproduction.plan.PAPER_REPORT]'s
+    ``findings.json`` that ships with the package; a test keeps the two equal). A preview's
+    report and terminal put it beside the preview's own verdict."""
+    import json
+    from importlib import resources
+
+    text = resources.files("cptmarl.reproduction").joinpath("paper_verdicts.json").read_text()
+    return dict(json.loads(text)["verdicts"])
+
+
 def budget_shortfall(preset: str, mapping: dict[str, Any]) -> list[str]:
     """How the run ``mapping`` (a config mapping, e.g. what
     [`run_mapping`][cptmarl.reproduction.plan.run_mapping] returns) falls short of ``preset``'s

@@ -54,6 +54,8 @@ class SummaryRow:
     thumb: Path | None  # the figure's PNG, shown small
     #: the verdict comes from runs below the check's declared budget
     preview: bool = False
+    #: for a preview: the committed paper profile's verdict at the declared budget
+    at_paper_budget: str | None = None
 
 
 def _ci_width(e) -> str:
@@ -97,13 +99,23 @@ def _effect(r) -> str:
 
 def summary_rows(rep) -> list[SummaryRow]:
     """The first screen: per finding its claim, verdict, effect with CI, and figure."""
+    from cptmarl.reproduction.plan import paper_verdicts
+
+    paper = paper_verdicts() if rep.previews else {}
     rows = []
     for r in rep.findings:
         pngs = [p for p in rep.figures.get(r.figure, []) if p.suffix == ".png"]
         thumb = pngs[0] if pngs else None
         preview = r.id in rep.previews
-        rows.append(SummaryRow(r.id, r.claim, r.verdict, _effect(r), r.figure, thumb, preview))
+        at_paper = paper.get(r.id, "not in it") if preview else None
+        rows.append(
+            SummaryRow(r.id, r.claim, r.verdict, _effect(r), r.figure, thumb, preview, at_paper)
+        )
     return rows
+
+
+#: The summary's column beside a preview's verdict.
+AT_PAPER_BUDGET = "at the paper's budget"
 
 
 #: The mark after a verdict whose runs trained below the check's declared budget.
@@ -425,8 +437,10 @@ def render_markdown(blocks: list[Block], base: Path) -> str:
         if kind == "h":
             out.append("#" * blk[1] + " " + blk[2])
         elif kind == "summary":
-            out.append("| id | claim | verdict | effect [95% CI] | figure |")
-            out.append("|---|---|---|---|---|")
+            paper = any(r.at_paper_budget is not None for r in blk[1])
+            extra = f" {AT_PAPER_BUDGET} |" if paper else ""
+            out.append(f"| id | claim | verdict |{extra} effect [95% CI] | figure |")
+            out.append("|---|---|---|---|---|" + ("---|" if paper else ""))
             for r in blk[1]:
                 mark = VERDICT_STYLE.get(r.verdict, ("", ""))[0]
                 verdict = f"{mark} **{r.verdict}**" + (f" ({PREVIEW})" if r.preview else "")
@@ -434,7 +448,10 @@ def render_markdown(blocks: list[Block], base: Path) -> str:
                 if r.thumb is not None:
                     rel = Path(r.thumb).resolve().relative_to(base.resolve()).as_posix()
                     fig = f'<a href="{rel}"><img src="{rel}" width="120" alt="{r.figure}"></a>'
-                cells = [r.id, r.claim, verdict, r.effect, fig]
+                cells = [r.id, r.claim, verdict]
+                if paper:
+                    cells.append(r.at_paper_budget or "")
+                cells += [r.effect, fig]
                 out.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
         elif kind == "p":
             out.append(blk[1])
@@ -523,7 +540,9 @@ def _thumbnail(png: Path) -> bytes:
 
 def _summary_html(rows: list[SummaryRow]) -> str:
     """The first screen: a table with a line per finding, verdicts colour-coded."""
-    head = "".join(f"<th>{h}</th>" for h in ("id", "claim", "verdict", "effect [95% CI]", "figure"))
+    paper = any(r.at_paper_budget is not None for r in rows)
+    names = ("id", "claim", "verdict") + ((AT_PAPER_BUDGET,) if paper else ())
+    head = "".join(f"<th>{h}</th>" for h in (*names, "effect [95% CI]", "figure"))
     body = []
     for r in rows:
         colour = VERDICT_STYLE.get(r.verdict, ("", "#9e9e9e"))[1]
@@ -542,7 +561,8 @@ def _summary_html(rows: list[SummaryRow]) -> str:
             f"<td>{_inline_html(r.claim)}</td>"
             f"<td class='verdict' style='background:{colour}'>{html.escape(r.verdict)}"
             f"{preview}</td>"
-            f"<td class='effect'>{_inline_html(r.effect)}</td><td>{fig}</td></tr>"
+            + (f"<td class='paper'>{html.escape(r.at_paper_budget or '')}</td>" if paper else "")
+            + f"<td class='effect'>{_inline_html(r.effect)}</td><td>{fig}</td></tr>"
         )
     return (
         "<section id='summary'><table><tr>" + head + "</tr>" + "".join(body) + "</table></section>"
