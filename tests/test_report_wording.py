@@ -120,7 +120,7 @@ def test_previews_are_labelled_in_the_report_and_the_terminal(tmp_path, monkeypa
     assert main(["reproduce", "--profile", "quick", "--out", str(tmp_path / "q")]) == 0
     out = capsys.readouterr().out
     # beside a preview, the committed paper profile's verdict (T1 held there)
-    assert re.search(r"^finding +verdict +at the paper budget +claim$", out, re.M)
+    assert re.search(r"^finding +verdict +at the paper.s budget +claim$", out, re.M)
     assert re.search(r"^T1 +reproduced \(preview\) +reproduced +claim$", out, re.M)
     assert re.search(r"^F7 +not reproduced +claim$", out, re.M)
     assert "1 of 2 verdicts are previews" in out and rp.PAPER_REPORT in out

@@ -105,7 +105,8 @@ def run(args: argparse.Namespace) -> int:
     )
     paper = paper_verdicts() if result.previews else {}
     if paper:
-        print(f"{'finding':12s} {'verdict':25s} {'at the paper budget':22s} claim")
+        header = "at the paper's budget"
+        print(f"{'finding':12s} {'verdict':25s} {header:22s} claim")
     for r in result.findings:
         preview = r.id in result.previews
         verdict = r.verdict + (" (preview)" if preview else "")
