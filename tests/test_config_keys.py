@@ -81,7 +81,7 @@ def test_sweep_and_set_build_the_same_config():
         ("agents[0].lam.x=2", "one level deep"),
         ("nu[0]=1", "only agents[...] takes an index"),
         ("iterations.x=1", "'iterations' has no entries"),
-        ("lerning_rate=1", "unknown config key 'lerning_rate'; allowed keys: actor_warmup"),
+        ("lerning_rate=1", "unknown config key 'lerning_rate'; allowed keys: action_search"),
         ("agents[0 .lam=1", "is not of the form"),
         ("=1", "non-empty"),
     ],

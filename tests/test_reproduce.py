@@ -336,6 +336,25 @@ def test_paper_profile_gives_the_theory_checks_ten_seeds(tmp_path):
         _run(old, profile="paper", only="fig9")
 
 
+def test_first_seed_trains_fresh_seeds_and_every_seed_is_tabulated(tmp_path):
+    result, _, _ = _run(tmp_path, profile="paper", seeds=4, first_seed=10, only="fig8,fig9")
+    request = json.loads((tmp_path / "requests" / "theory-br-cpt.json").read_text())
+    assert request["seeds"] == [10, 11, 12, 13]
+    assert "4 seeds from seed 10" in result.report_md.read_text()
+    tails = {(r["check"], r["preset"], r["statistic"]): r for r in read_json_rows(tmp_path)}
+    t2 = tails["T2", "theory-br-cpt", "mean |bid − BR|, % of v_max"]
+    # the fake learner bids BR (+0.1 on odd seeds, ~0.1% of v_max): inside, seed 11 the worst
+    assert t2["seeds"] == 4 and t2["outside"] == [] and t2["worst_seed"] in (11, 13)
+    assert set(t2["per_seed"]) == {"10", "11", "12", "13"}
+    assert "| T4 | `theory-fourfold` |" in (tmp_path / "seed_tails.md").read_text()
+    with pytest.raises(UserError, match="from seed 10; continue it"):
+        _run(tmp_path, profile="paper", seeds=4, only="fig8,fig9")
+
+
+def read_json_rows(out: Path) -> list[dict]:
+    return json.loads((out / "seed_tails.json").read_text())
+
+
 @pytest.mark.parametrize("text", ["{garbage", "[1, 2]", '{"profile": "quick", "seeds": "x"}'])
 def test_a_damaged_manifest_or_request_is_a_one_line_error(tmp_path, text):
     (tmp_path / "reproduce.json").write_text(text)

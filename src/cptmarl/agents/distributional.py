@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import torch
 
+from cptmarl.agents.action_search import SearchDraws, best_candidate, pull_loss, search_candidates
 from cptmarl.agents.maddpg import CPTMADDPG
 from cptmarl.agents.replay import Batch
 from cptmarl.cpt import CPTParams, cpt_estimate, cpt_value_batched
@@ -343,7 +344,9 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         inp = torch.cat([x.unsqueeze(1).expand(-1, a_joint.shape[1], -1, -1), a_joint], dim=-1)
         return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
 
-    def _update(self, batch: Batch, train_actor: bool, adam: dict | None) -> dict:
+    def _update(
+        self, batch: Batch, train_actor: bool, adam: dict | None, search: SearchDraws | None = None
+    ) -> dict:
         """One critic step (quantile-Huber, CRPS or unit-mass), one actor step (unless
         ``train_actor`` is False) and a Polyak update for every network (see
         [`CPTMADDPG.update`][cptmarl.agents.maddpg.CPTMADDPG.update], eager or compiled, and
@@ -390,17 +393,20 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         if spec.cpt_outcome == "episode" and batch.gain is not None:
             gain = self._learners(batch.gain.transpose(1, 2))  # [S, L, B]
             discount = batch.gain_discount.unsqueeze(1)  # [S, 1, B]
+        target_rows = None
+        if search is not None:
+            target_rows = self._search_targets(batch, search, params, is_cpt, gain, discount)
 
         def actor_objective(actor):
             pre = actor.pre_activation(self._learners(obs).reshape(self.G, -1, self.D))
             mu = self._policy(actor, obs, pre)
             # gradients are taken for the actor's weights only (see _step), not the critic's
             z_pi, logits_pi = self._dist(self.critic, obs, mu, actions)
-            if logits_pi is None:
-                value = atoms_value(z_pi, params, is_cpt, gain, discount)
-            else:
-                value = mixture_value(z_pi, atom_probs(logits_pi), params, is_cpt, gain, discount)
+            value = self._value(z_pi, logits_pi, params, is_cpt, gain, discount)
             loss = -value.mean(-1) + self._saturation(pre)  # [S, L]
+            if target_rows is not None:
+                rows = self._learners(mu)[:, :, : search.rows]  # [S, L, R, A]
+                loss = loss + spec.action_search_weight * pull_loss(rows, *target_rows)
             return loss, (loss, value)
 
         # train_actor False: the critic's warm-up, the loss is logged, not used
@@ -416,6 +422,35 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             "scale": torch.ones_like(value),
             "clipped": torch.zeros((), dtype=torch.long, device=self.device),
         }
+
+    def _value(self, z, logits, params, is_cpt, gain, discount) -> torch.Tensor:
+        """Each learner's objective ``[S, L, B]`` of its critic's output ``(z, logits)``."""
+        if logits is None:
+            return atoms_value(z, params, is_cpt, gain, discount)
+        return mixture_value(z, atom_probs(logits), params, is_cpt, gain, discount)
+
+    @torch.no_grad()
+    def _search_targets(self, batch, search: SearchDraws, params, is_cpt, gain, discount):
+        """The action search on the first ``R`` rows of ``batch``: each learner's best
+        candidate ``[S, L, R, A]`` by its own CPT value (or mean) of its critic's distribution,
+        and the gain ``[S, L, R]`` over the actor's action
+        ([`cptmarl.agents.action_search`][cptmarl.agents.action_search])."""
+        S, N, R, A = self.S, self.N, search.rows, self.A
+        obs = batch.obs[:, :R].transpose(1, 2)  # [S, N, R, D]
+        mu = self._learners(self._policy(self.actor, obs))  # [S, L, R, A]
+        cands = search_candidates(mu, search, self.spec.action_search_sigma)
+        L, K = cands.shape[1], cands.shape[-2]
+        own = cands.reshape(S, L, R * K, A)
+        if self.net_index is not None:
+            own = own.new_zeros(S, N, R * K, A).index_copy(1, self.net_index, own)
+        obs_k = obs.repeat_interleave(K, dim=2)
+        others = batch.actions[:, :R].transpose(1, 2).repeat_interleave(K, dim=2)
+        if gain is not None:
+            gain = gain[..., :R].repeat_interleave(K, dim=-1)
+            discount = discount[..., :R].repeat_interleave(K, dim=-1)
+        z, logits = self._dist(self.critic, obs_k, own, others)
+        value = self._value(z, logits, params, is_cpt, gain, discount)
+        return best_candidate(cands, value.view(S, L, R, K))
 
     def _learner_params(self) -> CPTParams:
         """The learners' rows of the stacked CPT parameters (tensor fields ``[S, L, 1]``)."""

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import torch
 
+from cptmarl.agents.action_search import SearchDraws, best_candidate, pull_loss, search_candidates
 from cptmarl.agents.adaptive import AdaptiveParams
 from cptmarl.agents.critic_layout import CriticLayout
 from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_state
@@ -83,6 +84,13 @@ class LearnerSpec:
     cpt_outcome: str = "episode"
     #: actors: penalise |pre-tanh output| beyond this (None: off), see TrainConfig
     preact_limit: float | None = None
+    #: critic-guided action search (cptmarl.agents.action_search): candidates per searched row
+    #: (0: off), rows searched per batch, the spread of the local candidates around the actor's
+    #: action, and the weight of the pull toward the best candidate (action units squared)
+    action_search: int = 0
+    action_search_rows: int = 32
+    action_search_sigma: float = 0.1
+    action_search_weight: float = 1.0
     #: False for a one-shot env (every transition terminates its episode): critic targets are
     #: the rewards alone and the target networks are not evaluated (their Polyak steps go on)
     bootstrap: bool = True
@@ -217,11 +225,17 @@ class CPTMADDPG(ActorAveraging):
     # ----------------------------------------------------------------------------- acting
     @torch.no_grad()
     def act(
-        self, obs: torch.Tensor, sigma: float = 0.0, generators: Sequence[torch.Generator] = ()
+        self,
+        obs: torch.Tensor,
+        sigma: float = 0.0,
+        generators: Sequence[torch.Generator] = (),
+        uniform: float = 0.0,
     ) -> torch.Tensor:
         """Actions ``[S, N, E, A]`` in [-1, 1] for padded observations ``[S, N, E, D]``.
 
-        With ``sigma > 0`` adds Gaussian noise drawn from ``generators[s]`` for seed ``s``.
+        With ``sigma > 0`` adds Gaussian noise drawn from ``generators[s]`` for seed ``s``;
+        then, with ``uniform > 0``, replaces each agent's action in each env by one drawn
+        uniformly from [-1, 1] with that probability (from the same generators).
         """
         S, N, E, _ = obs.shape
         a = self._actor_actions(self.actor, obs)
@@ -230,6 +244,11 @@ class CPTMADDPG(ActorAveraging):
                 [torch.randn(N, E, self.A, generator=g, device=self.device) for g in generators]
             )
             a = (a + sigma * noise).clamp(-1.0, 1.0)
+        if uniform > 0:
+            draws = torch.stack(
+                [torch.rand(N, E, 1 + self.A, generator=g, device=self.device) for g in generators]
+            )
+            a = torch.where(draws[..., :1] < uniform, draws[..., 1:] * 2.0 - 1.0, a)
         return self._with_fixed(a * self.action_mask.view(1, N, 1, self.A), obs)
 
     def _with_fixed(self, actions: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
@@ -314,9 +333,15 @@ class CPTMADDPG(ActorAveraging):
                 return self.adaptive.params()
         return self.profiles.params
 
-    def update(self, batch: Batch, train_actor: bool = True) -> dict[str, torch.Tensor]:
+    def update(
+        self, batch: Batch, train_actor: bool = True, search: SearchDraws | None = None
+    ) -> dict[str, torch.Tensor]:
         """One critic step, one actor step (unless ``train_actor`` is False) and a Polyak
         update for every agent of every seed.
+
+        ``search``: the random draws of the critic-guided action search
+        ([`draw_search`][cptmarl.agents.action_search.draw_search]) when
+        ``spec.action_search`` is on; None skips it.
 
         Returns device tensors (no host sync): ``critic_loss``, ``actor_loss``, ``phi``,
         ``scale`` (all ``[S, N]``) and ``clipped`` (scalar count).
@@ -326,14 +351,14 @@ class CPTMADDPG(ActorAveraging):
         compiles it (seconds), and results agree with the eager path up to float rounding.
         """
         if not self.spec.compile or self._compile_failed:
-            return self._update(batch, train_actor, None)
+            return self._update(batch, train_actor, None, search)
         for opt in (self.actor_opt, self.critic_opt):
             init_adam_state(opt)
         adam = {"actor": adam_state(self.actor_opt), "critic": adam_state(self.critic_opt)}
         if self._compiled_once:
-            return self._compiled_update(batch, train_actor, adam)
+            return self._compiled_update(batch, train_actor, adam, search)
         try:  # the first call compiles: where torch.compile cannot work, say so in one line
-            out = self._compiled_update(batch, train_actor, adam)
+            out = self._compiled_update(batch, train_actor, adam, search)
         except Exception as exc:  # noqa: BLE001 - inductor raises many types (no C++ compiler...)
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
             cause = f"({type(exc).__name__}: {first})"
@@ -348,7 +373,7 @@ class CPTMADDPG(ActorAveraging):
                 file=sys.stderr,
             )
             self._compile_failed = True
-            return self._update(batch, train_actor, None)
+            return self._update(batch, train_actor, None, search)
         self._compiled_once = True
         return out
 
@@ -372,13 +397,17 @@ class CPTMADDPG(ActorAveraging):
             options={"cpp_wrapper": True},
         )
 
-    def _no_grad_update(self, batch: Batch, train_actor: bool, adam: dict) -> dict:
+    def _no_grad_update(
+        self, batch: Batch, train_actor: bool, adam: dict, search: SearchDraws | None
+    ) -> dict:
         # torch.func.grad inside ignores the outer no_grad; without it AOTAutograd would also
         # build a backward of the whole update with respect to the parameters
         with torch.no_grad():
-            return self._update(batch, train_actor, adam)
+            return self._update(batch, train_actor, adam, search)
 
-    def _update(self, batch: Batch, train_actor: bool, adam: dict | None) -> dict:
+    def _update(
+        self, batch: Batch, train_actor: bool, adam: dict | None, search: SearchDraws | None = None
+    ) -> dict:
         """[`update`][cptmarl.agents.maddpg.CPTMADDPG.update]'s steps; ``adam``: the optimisers'
         state tensors for the functional path (see ``_step``), None for the eager one."""
         spec, S, N, G = self.spec, self.S, self.N, self.G
@@ -423,6 +452,7 @@ class CPTMADDPG(ActorAveraging):
                     spec.min_terminal,
                 )
         scale, clipped = actor_scale(phi, spec.nu, spec.exp_clip)
+        target_rows = None if search is None else self._search_targets(batch, search)
 
         def actor_objective(actor):
             pre = actor.pre_activation(obs_g)
@@ -434,7 +464,11 @@ class CPTMADDPG(ActorAveraging):
             else:
                 mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
                 q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
-            loss = self._masked(-(scale * q_pi.mean(-1)) + self._saturation(pre))  # [S, N]
+            loss = -(scale * q_pi.mean(-1)) + self._saturation(pre)  # [S, N]
+            if target_rows is not None:
+                rows = mu.transpose(1, 2)[:, :, : search.rows]  # [S, N, R, A]
+                loss = loss + spec.action_search_weight * pull_loss(rows, *target_rows)
+            loss = self._masked(loss)
             return loss, loss
 
         # train_actor False: the critic's warm-up, the loss is logged, not used
@@ -449,6 +483,32 @@ class CPTMADDPG(ActorAveraging):
             "scale": scale,
             "clipped": clipped,
         }
+
+    @torch.no_grad()
+    def _search_targets(
+        self, batch: Batch, search: SearchDraws
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The action search on the first ``R`` rows of ``batch``: each agent's best candidate
+        ``[S, N, R, A]`` by its critic and its gain ``[S, N, R]`` over the actor's action (see
+        [`cptmarl.agents.action_search`][cptmarl.agents.action_search])."""
+        S, N, R, A = self.S, self.N, search.rows, self.A
+        obs = batch.obs[:, :R].transpose(1, 2)  # [S, N, R, D]
+        mu = self._actor_actions(self.actor, obs) * self.action_mask.view(1, N, 1, A)
+        cands = search_candidates(mu, search, self.spec.action_search_sigma)
+        cands = cands * self.action_mask.view(1, N, 1, 1, A)
+        K = cands.shape[-2]
+        own = cands.reshape(S, N, R * K, A)
+        obs_k = batch.obs[:, :R].repeat_interleave(K, dim=1)  # [S, R*K, N, D]
+        actions_k = batch.actions[:, :R].repeat_interleave(K, dim=1)  # [S, R*K, N, A]
+        if self.layout is not None:
+            q = self.layout.values(self.critic, obs_k, own, actions_k).squeeze(-1)
+        else:
+            mixed = torch.where(
+                self.own_slot, own.transpose(1, 2).unsqueeze(1), actions_k.unsqueeze(1)
+            )
+            x = self._joint(obs_k, self.obs_index)
+            q = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
+        return best_candidate(cands, q.view(S, N, R, K))
 
     def _step(self, net, opt, objective, adam: dict | None, name: str, step: bool = True):
         """One step of ``opt`` on ``net``: ``objective(net) -> (losses, aux)`` with per-network

@@ -34,6 +34,13 @@ def register(subparsers) -> None:
         "theory checks, quick 3, tiny 2)",
     )
     parser.add_argument(
+        "--first-seed",
+        type=whole_number,
+        default=0,
+        help="the first seed (default 0): --seeds 20 --first-seed 10 trains seeds 10-29, "
+        "fresh seeds for a check",
+    )
+    parser.add_argument(
         "--only",
         default=None,
         help="comma-separated figures, e.g. fig2,fig5 (default: every figure; quick and tiny "
@@ -102,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         jobs=args.jobs if args.jobs is not None else available_cores(),
         executor=executor,
         resume=args.resume,
+        first_seed=args.first_seed,
     )
     paper = paper_verdicts() if result.previews else {}
     if paper:

@@ -79,6 +79,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "one-off compile of 10-60 s); --no-compile: eager updates. Default (compile: auto): "
         f"compile runs of at least {COMPILE_MIN_UPDATES} updates (docs/learner.md)",
     )
+    p.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="deterministic kernels only, so that a CUDA run repeats itself (CPU runs repeat "
+        "without it; docs/learner.md)",
+    )
     p.add_argument("--out", required=True, type=directory_path, help="run directory")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -102,6 +108,8 @@ def config_from_args(args: argparse.Namespace):
         overrides["tensorboard"] = True
     if args.compile is not None:
         overrides["compile"] = args.compile
+    if args.deterministic:
+        overrides["deterministic"] = True
     if args.resume and args.config is None and (args.out / "config.yaml").is_file():
         # Resuming without restating the config: the run's own resolved config.
         return load_config(args.out / "config.yaml", overrides)

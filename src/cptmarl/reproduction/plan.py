@@ -70,10 +70,12 @@ def presets_for(figs: Sequence[str]) -> list[str]:
     return out
 
 
-def seeds_text(seeds: int, theory_seeds: int) -> str:
+def seeds_text(seeds: int, theory_seeds: int, first_seed: int = 0) -> str:
+    """E.g. "5 seeds (10 for our theory checks)", or "20 seeds (10-29)" from seed 10 on."""
+    span = "" if not first_seed else f" from seed {first_seed}"
     if seeds == theory_seeds:
-        return f"{seeds} seeds"
-    return f"{seeds} seeds ({theory_seeds} for our theory checks)"
+        return f"{seeds} seeds{span}"
+    return f"{seeds} seeds ({theory_seeds} for our theory checks){span}"
 
 
 def run_kind(mapping: dict[str, Any], preset: str = "") -> list[str]:
@@ -91,8 +93,9 @@ def run_kind(mapping: dict[str, Any], preset: str = "") -> list[str]:
     return kinds + [preset] if preset else kinds
 
 
-def run_mapping(preset: str, profile: str, seeds: int) -> dict[str, Any]:
-    """The training config of one preset under a profile with ``seeds`` seeds (0..seeds-1)."""
+def run_mapping(preset: str, profile: str, seeds: int, first_seed: int = 0) -> dict[str, Any]:
+    """The training config of one preset under a profile with ``seeds`` seeds
+    (``first_seed``, ..., ``first_seed + seeds - 1``)."""
     if profile not in PROFILES:
         raise UserError(f"unknown profile {profile!r}; choose from {', '.join(PROFILES)}")
     mapping = presets_mod.preset_config(preset)
@@ -100,7 +103,7 @@ def run_mapping(preset: str, profile: str, seeds: int) -> dict[str, Any]:
     for kind in run_kind(mapping, preset):
         if kind in overrides:
             mapping = presets_mod.merge(mapping, overrides[kind])
-    mapping["seeds"] = list(range(seeds))
+    mapping["seeds"] = list(range(first_seed, first_seed + seeds))
     return mapping
 
 

@@ -213,6 +213,7 @@ def build_blocks(rep) -> list[Block]:
         else ""
     )
     theory = rep.theory_seeds or rep.seeds
+    first_seed = getattr(rep, "first_seed", 0)
     first = note[0] if note is not None else ""
     b.append(("p", f"Paper: {PAPER}. Profile: **{rep.profile}**, {rep.seeds_label}{short}.{first}"))
     b.append(("summary", summary_rows(rep)))
@@ -226,9 +227,10 @@ def build_blocks(rep) -> list[Block]:
             [
                 f"Generated: {_dt.datetime.now(_dt.UTC).strftime('%Y-%m-%d %H:%M UTC')}",
                 f"Profile: **{rep.profile}** — {PROFILES[rep.profile]['description']}",
-                f"Seeds per variant: {rep.seeds} (seeds 0..{rep.seeds - 1})"
+                f"Seeds per variant: {rep.seeds} (seeds {first_seed}..{first_seed + rep.seeds - 1})"
                 + (
-                    f"; theory checks (T-findings): {theory} (seeds 0..{theory - 1})"
+                    f"; theory checks (T-findings): {theory} "
+                    f"(seeds {first_seed}..{first_seed + theory - 1})"
                     if theory != rep.seeds
                     else ""
                 ),
@@ -294,7 +296,8 @@ def build_blocks(rep) -> list[Block]:
                 "`cptmarl.theory` and `cptmarl.envs.lottery`. T5 says which specification the "
                 "paper's overbidding claim (F7) needs: with reference point 0 a CPT bidder's best "
                 "response lies *below* Bayes–Nash (T2), and only a reference point above 0 "
-                "(losing is then a loss) puts it above.",
+                "(losing is then a loss) puts it above. Every seed's statistic, against the "
+                "check's per-seed tolerance: `seed_tails.md`.",
             )
         )
     details = [f"{r.id}: {r.details}" for r in rep.findings if r.details]

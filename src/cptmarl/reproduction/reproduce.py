@@ -96,6 +96,8 @@ class Reproduction:
     wall_s: float = 0.0
     #: seeds of the theory checks (presets ``theory-*``); None: as many as ``seeds``
     theory_seeds: int | None = None
+    #: the seeds are first_seed, first_seed + 1, ... (``--first-seed``; fresh seeds for a check)
+    first_seed: int = 0
     machine: dict[str, str] = field(default_factory=dict)
     jobs: int = 1
     report_md: Path | None = None
@@ -107,7 +109,7 @@ class Reproduction:
     @property
     def seeds_label(self) -> str:
         """E.g. "5 seeds (10 for our theory checks)"."""
-        return seeds_text(self.seeds, self.theory_seeds or self.seeds)
+        return seeds_text(self.seeds, self.theory_seeds or self.seeds, self.first_seed)
 
 
 def machine_info() -> dict[str, str]:
@@ -159,6 +161,7 @@ def reproduce(
     executor: Callable[[dict], dict] | None = None,
     resume: bool = False,
     command: str | None = None,
+    first_seed: int = 0,
 ) -> Reproduction:
     """Run (or continue) a reproduction into ``out_dir``; see the module docstring.
 
@@ -182,6 +185,8 @@ def reproduce(
         raise UserError(f"--seeds must be between 1 and {MAX_SEEDS}, got {n_seeds}")
     if jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {jobs}")
+    if first_seed < 0:
+        raise UserError(f"--first-seed must be 0 or more, got {first_seed}")
     if resume and not (out_dir / MANIFEST).is_file():
         raise UserError(
             f"--resume: {str(out_dir)!r} holds no reproduction to continue (no {MANIFEST})"
@@ -194,8 +199,10 @@ def reproduce(
     )
     out_dir.mkdir(parents=True, exist_ok=True)
     with folder_lock(out_dir, command):
-        manifest = _start_manifest(out_dir, profile, n_seeds, n_theory)
-        tasks = _tasks(out_dir, profile, figs, n_seeds, n_theory, jobs, executor is not None)
+        manifest = _start_manifest(out_dir, profile, n_seeds, n_theory, first_seed)
+        tasks = _tasks(
+            out_dir, profile, figs, n_seeds, n_theory, jobs, executor is not None, first_seed
+        )
         try:
             records = _train_all(out_dir, tasks, fns, jobs, executor, log)
         finally:
@@ -203,6 +210,12 @@ def reproduce(
             write_json(out_dir / MANIFEST, manifest)
             t_start = time.perf_counter()
         result = _judge(out_dir, profile, figs, n_seeds, n_theory, tasks, records, jobs)
+        result.first_seed = first_seed
+        from cptmarl.reproduction.seed_tails import write_seed_tails
+
+        write_seed_tails(
+            result.runs, out_dir, f"Every seed of the theory checks: {result.seeds_label}"
+        )
         from cptmarl.reproduction import report
 
         manifest["wall_s"] += time.perf_counter() - t_start
@@ -215,7 +228,9 @@ def reproduce(
     return result
 
 
-def _start_manifest(out_dir: Path, profile: str, n_seeds: int, n_theory: int) -> dict:
+def _start_manifest(
+    out_dir: Path, profile: str, n_seeds: int, n_theory: int, first_seed: int = 0
+) -> dict:
     """Check an earlier reproduction's settings against these; write the unfinished manifest."""
     manifest_path = out_dir / MANIFEST
     manifest = {
@@ -225,19 +240,23 @@ def _start_manifest(out_dir: Path, profile: str, n_seeds: int, n_theory: int) ->
         "wall_s": 0.0,
         "finished": False,
     }
+    if first_seed:
+        manifest["first_seed"] = first_seed
     if manifest_path.exists():
         old = read_json(manifest_path)
         try:
             old_seeds = int(old.get("seeds", -1))
             old_theory = int(old.get("theory_seeds", old_seeds))
             old_wall = float(old.get("wall_s", 0.0))
+            old_first = int(old.get("first_seed", 0))
         except (TypeError, ValueError):
             raise damaged(manifest_path, "seeds or wall_s not a number") from None
-        if old.get("profile") != profile or (old_seeds, old_theory) != (n_seeds, n_theory):
+        same = (old_seeds, old_theory, old_first) == (n_seeds, n_theory, first_seed)
+        if old.get("profile") != profile or not same:
             raise UserError(
                 f"{out_dir} holds a reproduction with profile {old.get('profile')!r} and "
-                f"{seeds_text(old_seeds, old_theory)}; continue it with the same settings or "
-                "use another --out"
+                f"{seeds_text(old_seeds, old_theory, old_first)}; continue it with the same "
+                "settings or use another --out"
             )
         manifest["wall_s"] = old_wall
     write_json(manifest_path, manifest)
@@ -252,12 +271,14 @@ def _tasks(
     n_theory: int,
     jobs: int,
     on_executor: bool,
+    first_seed: int = 0,
 ) -> list[RunTask]:
     """One task per preset the figures need, its request checked against an earlier one."""
     episodes = int(PROFILES[profile]["eval_episodes"])
     tasks = []
     for preset in presets_for(figs):
-        mapping = run_mapping(preset, profile, n_theory if is_theory(preset) else n_seeds)
+        n = n_theory if is_theory(preset) else n_seeds
+        mapping = run_mapping(preset, profile, n, first_seed)
         request = out_dir / "requests" / f"{preset}.json"
         if request.exists() and read_json(request) != json.loads(json.dumps(mapping)):
             raise UserError(

@@ -127,18 +127,30 @@ def _fmt(x: np.ndarray) -> str:
     return str(np.round(np.asarray(x, dtype=float), 4).tolist())
 
 
+def t1_per_seed(run: RunData) -> np.ndarray:
+    """Per seed: mean over the learners of mean |bid - v/2| / v_max on the run's range."""
+    per_agent = []
+    for agent in learners(run):
+        values, bids = _bids(run, agent)
+        per_agent.append(_mean_abs(bids, bne_curve(run, values), v_max(run)))
+    return np.mean(per_agent, axis=0)
+
+
 def t1_neutral(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
     out, details = [], []
     for name in ("theory-sym-neutral", "theory-br-neutral"):
-        run = runs[name]
-        per_seed = []
-        for agent in learners(run):
-            values, bids = _bids(run, agent)
-            per_seed.append(_mean_abs(bids, bne_curve(run, values), v_max(run)))
-        mad = np.mean(per_seed, axis=0)
+        mad = t1_per_seed(runs[name])
         out.append(stats.bootstrap(mad))
         details.append(f"{name}: per-seed mean |bid - v/2| / v_max {_fmt(mad)}")
     return out, "; ".join(details)
+
+
+def t2_per_seed(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """Per seed: mean |bid - BR| / v_max and mean |bid - BNE| / v_max on the run's range."""
+    agent = learners(run)[0]
+    values, bids = _bids(run, agent)
+    br = best_response_curve(run, agent, values)
+    return _mean_abs(bids, br, v_max(run)), _mean_abs(bids, bne_curve(run, values), v_max(run))
 
 
 def t2_best_response(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
@@ -146,10 +158,7 @@ def t2_best_response(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
     for name in ("theory-br-cpt", "theory-br6-cpt"):
         run = runs[name]
         agent = learners(run)[0]
-        values, bids = _bids(run, agent)
-        br = best_response_curve(run, agent, values)
-        to_br = _mean_abs(bids, br, v_max(run))
-        to_bne = _mean_abs(bids, bne_curve(run, values), v_max(run))
+        to_br, to_bne = t2_per_seed(run)
         out += [stats.bootstrap(to_br), stats.bootstrap(to_bne / np.maximum(to_br, 1e-12))]
         details.append(
             f"{name} ({agent}): per-seed mean |bid - BR| / v_max {_fmt(to_br)}, "
@@ -158,20 +167,33 @@ def t2_best_response(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
     return out, "; ".join(details)
 
 
-def t3_equilibrium(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
-    run = runs["theory-sym-cpt"]
+def t3_per_seed(run: RunData) -> np.ndarray:
+    """Per seed: the worse bidder's mean |bid - b(v)| / v_max."""
     per_agent = []
     for agent in learners(run):
         values, bids = _bids(run, agent)
         per_agent.append(_mean_abs(bids, equilibrium_curve(run, agent, values), v_max(run)))
-    worst = np.max(per_agent, axis=0)  # per seed, the worse of the two bidders
+    return np.max(per_agent, axis=0)
+
+
+def t3_equilibrium(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
+    worst = t3_per_seed(runs["theory-sym-cpt"])
     return [
         stats.bootstrap(worst)
     ], f"per-seed max over bidders of mean |bid - b(v)| / v_max {_fmt(worst)}"
 
 
+def t4_per_seed(run: RunData) -> np.ndarray:
+    """Per seed: the smallest over cases of (θ - mid) / ((θ_cpt - θ_ev) / 2)."""
+    return _t4_margins(run)[0]
+
+
 def t4_fourfold(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
-    run = runs["theory-fourfold"]
+    worst, details = _t4_margins(runs["theory-fourfold"])
+    return [stats.bootstrap(worst)], details
+
+
+def _t4_margins(run: RunData) -> tuple[np.ndarray, str]:
     if run.lottery is None:
         raise KeyError(f"run {run.name!r} has no eval/lottery.csv")
     rows = run.lottery  # seed -> case -> (learned, cpt, ev)
@@ -182,15 +204,19 @@ def t4_fourfold(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
             margins[case] = (learned - (cpt + ev) / 2) / ((cpt - ev) / 2)
         worst.append(min(margins.values()))
         details.append(f"seed {seed}: " + ", ".join(f"{c} {m:.2f}" for c, m in margins.items()))
-    return [stats.bootstrap(np.array(worst))], "; ".join(details)
+    return np.array(worst), "; ".join(details)
 
 
-def t5_reference_point(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
-    run = runs["theory-br-cpt-ref10"]
+def t5_per_seed(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """Per seed: mean (bid - v/2) and mean |bid - BR| / v_max on the run's range."""
     agent = learners(run)[0]
     values, bids = _bids(run, agent)
     above = np.nanmean(bids - bne_curve(run, values)[None, :], axis=1)
-    to_br = _mean_abs(bids, best_response_curve(run, agent, values), v_max(run))
+    return above, _mean_abs(bids, best_response_curve(run, agent, values), v_max(run))
+
+
+def t5_reference_point(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
+    above, to_br = t5_per_seed(runs["theory-br-cpt-ref10"])
     details = f"per-seed mean (bid - v/2) {_fmt(above)}; mean |bid - BR| / v_max {_fmt(to_br)}"
     return [stats.bootstrap(above), stats.bootstrap(to_br)], details
 
@@ -230,14 +256,18 @@ def _exact_theta(params: tuple, gains: tuple, rules: tuple) -> np.ndarray:
     return policy.theta.numpy()
 
 
+def t6_per_seed(run: RunData) -> np.ndarray:
+    """Per seed: mean |θ - θ*| over the grid (θ* = 0 for a risk-neutral agent, so this is
+    then its mean exposure)."""
+    agent = learners(run)[0]
+    gains, theta = _policy(run, agent)
+    exact = casino_policy_curve(run, agent, gains)
+    return np.nanmean(np.abs(theta - exact[None]), axis=(1, 2))
+
+
 def t6_casino(runs: dict[str, RunData]) -> tuple[list[Estimate], str]:
-    cpt_run, neutral_run = runs["theory-casino-cpt"], runs["theory-casino-neutral"]
-    cpt_agent, neutral_agent = learners(cpt_run)[0], learners(neutral_run)[0]
-    gains, theta = _policy(cpt_run, cpt_agent)
-    exact = casino_policy_curve(cpt_run, cpt_agent, gains)
-    distance = np.nanmean(np.abs(theta - exact[None]), axis=(1, 2))
-    _, theta_neutral = _policy(neutral_run, neutral_agent)
-    exposure = np.nanmean(theta_neutral, axis=(1, 2))
+    distance = t6_per_seed(runs["theory-casino-cpt"])
+    exposure = t6_per_seed(runs["theory-casino-neutral"])
     details = f"per-seed mean |θ - θ*| {_fmt(distance)}; neutral per-seed mean θ {_fmt(exposure)}"
     return [stats.bootstrap(distance), stats.bootstrap(exposure)], details
 

@@ -78,6 +78,16 @@ class TrainConfig:
     #: pushed into saturation has no gradient left to come back with; 2.0 keeps actions inside
     #: [-0.964, 0.964] and costs nothing within it.
     preact_limit: float | None = None
+    #: critic-guided action search (docs/learner.md, cptmarl.agents.action_search): on
+    #: action_search_rows rows of each batch, score this many candidate actions with the critic
+    #: (half uniform over the action range, half within action_search_sigma of the actor's
+    #: action) by the agent's own objective, and pull the actor toward the best where it beats
+    #: the actor's action, with weight action_search_weight (action units squared); 0: off.
+    #: Escapes what a gradient cannot: a flat critic (a bid that never wins) or a local maximum.
+    action_search: int = 0
+    action_search_rows: int = 32
+    action_search_sigma: float = 0.1
+    action_search_weight: float = 1.0
     #: keep a uniform average of the actors' weights over the iterations from this fraction
     #: of the run on (0.5: its second half), and save that average as the run's policy (what
     #: evaluate and fixed-policy agents use); None: the last actors. For self-play, whose
@@ -90,6 +100,10 @@ class TrainConfig:
     average_actor_of: str = "weights"
     sigma_start: float = 0.9
     sigma_end: float = 0.1
+    #: the probability that a rollout action is drawn uniformly from the action range instead
+    #: (per agent, env and step), so that the critics keep seeing actions far from the actors'
+    #: (an actor collapsed to a bid that never wins sees nothing else); 0: off
+    explore_uniform: float = 0.0
     nu: float = 1.0
     min_terminal: int = 2
     exp_clip: float = 10.0
@@ -126,6 +140,10 @@ class TrainConfig:
     #: agree with the eager updates up to float rounding. "auto": compile when the run has at
     #: least COMPILE_MIN_UPDATES updates, and train eagerly where compiling fails.
     compile: bool | str = "auto"
+    #: ask torch for deterministic kernels only (torch.use_deterministic_algorithms), so that
+    #: a CUDA run repeats itself too; on the CPU runs repeat without it (docs/learner.md,
+    #: "Repeatable runs"). A kernel that has no deterministic version then stops the run.
+    deterministic: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -275,9 +293,11 @@ def validate(c: TrainConfig) -> None:
         "checkpoint_every",
         "min_terminal",
         "actor_warmup",
+        "action_search",
+        "action_search_rows",
     ):
         value = getattr(c, name)
-        minimum = 0 if name in ("iterations", "actor_warmup") else 1
+        minimum = 0 if name in ("iterations", "actor_warmup", "action_search") else 1
         _check(
             isinstance(value, int) and not isinstance(value, bool) and value >= minimum,
             f"{name} must be an integer >= {minimum}, got {value!r}",
@@ -295,6 +315,18 @@ def validate(c: TrainConfig) -> None:
     _check(
         c.preact_limit is None or (_is_real(c.preact_limit) and c.preact_limit > 0),
         f"preact_limit must be null (off) or a number > 0, got {c.preact_limit!r}",
+    )
+    _check(
+        _is_real(c.explore_uniform) and 0 <= c.explore_uniform < 1,
+        f"explore_uniform must be a number in [0, 1), got {c.explore_uniform!r}",
+    )
+    for name in ("action_search_sigma", "action_search_weight"):
+        value = getattr(c, name)
+        _check(_is_real(value) and value > 0, f"{name} must be a number > 0, got {value!r}")
+    _check(
+        c.action_search == 0 or c.action_search_rows <= c.batch_size,
+        f"action_search_rows must be at most batch_size ({c.batch_size}), "
+        f"got {c.action_search_rows!r}",
     )
     _check(
         c.mixture_loss in MIXTURE_LOSSES,
@@ -358,6 +390,10 @@ def validate(c: TrainConfig) -> None:
     )
     _check(
         isinstance(c.tensorboard, bool), f"tensorboard must be true or false, got {c.tensorboard!r}"
+    )
+    _check(
+        isinstance(c.deterministic, bool),
+        f"deterministic must be true or false, got {c.deterministic!r}",
     )
     _check(
         isinstance(c.compile, bool) or c.compile == "auto",

@@ -7,6 +7,7 @@ seeds stacked beside it.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,7 +25,7 @@ from cptmarl.training.fixed_policies import resolve_fixed_policies
 from cptmarl.training.seed_envs import SeedEnvs
 
 # Streams of randomness, one generator each per seed (offsets keep them apart).
-INIT, NOISE, REPLAY, ENV = 0, 1, 2, 3
+INIT, NOISE, REPLAY, ENV, SEARCH = 0, 1, 2, 3, 4
 
 
 def derive_seed(seed: int, stream: int, iteration: int = 0) -> int:
@@ -54,6 +55,10 @@ class Setup:
 def build(config: TrainConfig) -> Setup:
     """Every seed's env copies, risk profiles and the learner, freshly initialised."""
     torch.set_num_threads(config.threads)
+    if config.deterministic:
+        # cuBLAS needs a fixed workspace to repeat its sums; read when CUDA first starts
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+        torch.use_deterministic_algorithms(True)
     keep_freed_memory()  # process-wide, like the thread count (see training.allocator)
     device = resolve_device(config.device)
     env_seeds = [derive_seed(s, ENV) for s in config.seeds]
@@ -97,6 +102,10 @@ def build(config: TrainConfig) -> Setup:
         mixture_loss=config.mixture_loss,
         cpt_outcome=config.cpt_outcome,
         preact_limit=config.preact_limit,
+        action_search=config.action_search,
+        action_search_rows=config.action_search_rows,
+        action_search_sigma=config.action_search_sigma,
+        action_search_weight=config.action_search_weight,
         bootstrap=not is_one_shot(env),
         compile=compiles(config),
         compile_fallback=config.compile == "auto",

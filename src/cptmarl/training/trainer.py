@@ -17,12 +17,13 @@ from typing import Any
 
 import torch
 
+from cptmarl.agents.action_search import draw_search
 from cptmarl.agents.maddpg import CPTMADDPG
 from cptmarl.errors import TrainingError
 from cptmarl.training.config import TrainConfig
 from cptmarl.training.replay_memory import grow_failed, make_buffer
 from cptmarl.training.schedules import adaptive_due, averaging_due, averaging_start, sigma_at
-from cptmarl.training.setup import ENV, NOISE, REPLAY, build, derive_seed, generator
+from cptmarl.training.setup import ENV, NOISE, REPLAY, SEARCH, build, derive_seed, generator
 
 #: ``average_actor_of: actions``: rows of observations recorded per seed over all averaged
 #: iterations (spread evenly over them); bounds the record in memory and in checkpoints.
@@ -70,6 +71,8 @@ class Trainer:
         dev = s.device
         self.noise_gens = [generator(derive_seed(x, NOISE), dev) for x in config.seeds]
         self.replay_gens = [generator(derive_seed(x, REPLAY), dev) for x in config.seeds]
+        # the action search's own stream, so that turning it on leaves the others' draws alone
+        self.search_gens = [generator(derive_seed(x, SEARCH), dev) for x in config.seeds]
         self.episodes_started = 0  # per seed (lockstep), also the next episode id
         self.iteration = 0
         self.rows: list[dict[str, Any]] = []
@@ -145,7 +148,7 @@ class Trainer:
         metric_sum: dict[str, torch.Tensor] = {}
         metric_end: dict[str, torch.Tensor] = {}
         for t in range(cfg.steps_per_iteration):
-            actions = learner.act(obs, sigma, self.noise_gens)  # [S, N, E, A]
+            actions = learner.act(obs, sigma, self.noise_gens, cfg.explore_uniform)  # [S, N, E, A]
             step = envs.step(actions)
             next_obs, final_obs, rewards = step.obs, step.final_obs, step.rewards
             terminated = step.terminated  # [S, E]
@@ -220,7 +223,12 @@ class Trainer:
                 cfg.updates_per_iteration, cfg.batch_size, self.replay_gens
             )
             for batch in batches:
-                out = learner.update(batch, train_actor=it >= cfg.actor_warmup)
+                search = None
+                if cfg.action_search > 0:
+                    search = draw_search(
+                        self.search_gens, cfg.action_search_rows, cfg.action_search, learner.A, dev
+                    )
+                out = learner.update(batch, train_actor=it >= cfg.actor_warmup, search=search)
                 for k in acc:
                     acc[k] += out[k]
                 clipped += out["clipped"]
@@ -315,6 +323,7 @@ class Trainer:
             "buffer": self.buffer.state_dict(),
             "noise_gens": [g.get_state() for g in self.noise_gens],
             "replay_gens": [g.get_state() for g in self.replay_gens],
+            "search_gens": [g.get_state() for g in self.search_gens],
             "rows": self.rows,
             "config": self.config.to_dict(),
         }
@@ -328,6 +337,9 @@ class Trainer:
         for g, st in zip(self.noise_gens, state["noise_gens"], strict=True):
             g.set_state(st)
         for g, st in zip(self.replay_gens, state["replay_gens"], strict=True):
+            g.set_state(st)
+        # checkpoints written before the action search existed have no search stream
+        for g, st in zip(self.search_gens, state.get("search_gens", ()), strict=False):
             g.set_state(st)
         self.rows = list(state["rows"])
 
