@@ -109,5 +109,5 @@ def test_bad_search_settings_are_one_line_errors():
         build_config({"action_search": -1})
     with pytest.raises(UserError, match="action_search_sigma must be a number > 0"):
         build_config({"action_search": 4, "action_search_sigma": 0})
-    with pytest.raises(UserError, match="action_search_rows must be at most batch_size"):
-        build_config({"action_search": 4, "action_search_rows": 512, "batch_size": 128})
+    with pytest.raises(UserError, match="action_search_rows must be an integer >= 1"):
+        build_config({"action_search": 4, "action_search_rows": 0})

@@ -79,10 +79,11 @@ class TrainConfig:
     #: [-0.964, 0.964] and costs nothing within it.
     preact_limit: float | None = None
     #: critic-guided action search (docs/learner.md, cptmarl.agents.action_search): on
-    #: action_search_rows rows of each batch, score this many candidate actions with the critic
-    #: (half uniform over the action range, half within action_search_sigma of the actor's
-    #: action) by the agent's own objective, and pull the actor toward the best where it beats
-    #: the actor's action, with weight action_search_weight (action units squared); 0: off.
+    #: action_search_rows rows of each batch (all of it if smaller), score this many candidate
+    #: actions with the critic (half uniform over the action range, half within
+    #: action_search_sigma of the actor's action) by the agent's own objective, and pull the
+    #: actor toward the best where it beats the actor's action, with weight
+    #: action_search_weight (action units squared); 0: off.
     #: Escapes what a gradient cannot: a flat critic (a bid that never wins) or a local maximum.
     action_search: int = 0
     action_search_rows: int = 32
@@ -323,11 +324,6 @@ def validate(c: TrainConfig) -> None:
     for name in ("action_search_sigma", "action_search_weight"):
         value = getattr(c, name)
         _check(_is_real(value) and value > 0, f"{name} must be a number > 0, got {value!r}")
-    _check(
-        c.action_search == 0 or c.action_search_rows <= c.batch_size,
-        f"action_search_rows must be at most batch_size ({c.batch_size}), "
-        f"got {c.action_search_rows!r}",
-    )
     _check(
         c.mixture_loss in MIXTURE_LOSSES,
         f"mixture_loss must be one of {', '.join(MIXTURE_LOSSES)}, got {c.mixture_loss!r}",

@@ -225,9 +225,8 @@ class Trainer:
             for batch in batches:
                 search = None
                 if cfg.action_search > 0:
-                    search = draw_search(
-                        self.search_gens, cfg.action_search_rows, cfg.action_search, learner.A, dev
-                    )
+                    rows = min(cfg.action_search_rows, cfg.batch_size)
+                    search = draw_search(self.search_gens, rows, cfg.action_search, learner.A, dev)
                 out = learner.update(batch, train_actor=it >= cfg.actor_warmup, search=search)
                 for k in acc:
                     acc[k] += out[k]

@@ -14,6 +14,8 @@ critic_input: own
 distribution: mixture
 n_atoms: 8
 preact_limit: 2.0
+# critic-guided action search (docs/learner.md): the same setting in every theory preset
+action_search: 16
 iterations: 100
 num_envs: 64
 steps_per_iteration: 8

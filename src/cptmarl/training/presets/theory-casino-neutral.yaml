@@ -15,6 +15,8 @@ critic_input: own
 distribution: quantile
 n_quantiles: 64
 preact_limit: 2.0
+# critic-guided action search (docs/learner.md): the same setting in every theory preset
+action_search: 16
 iterations: 100
 num_envs: 64
 steps_per_iteration: 4

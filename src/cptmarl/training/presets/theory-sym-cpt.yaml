@@ -14,6 +14,8 @@ critic_input: own
 distribution: mixture
 n_atoms: 8
 preact_limit: 2.0
+# critic-guided action search (docs/learner.md): the same setting in every theory preset
+action_search: 16
 iterations: 160
 # self-play: the learners circle the equilibrium; the run's policy is the average of their
 # actions over its second half, fitted as one network (docs/learner.md, "Self-play")
