@@ -289,3 +289,60 @@ def test_committed_run_without_checkpoints_is_verified_from_its_bids(tiny_auctio
     assert (tmp_path / "r" / "runs" / "br" / "epsilon.csv").is_file()
     with pytest.raises(UserError, match="not a reproduction folder"):
         verify_reproduction(tmp_path / "a")
+
+
+# ----------------------------------------------------------------------------- the casino
+CASINO_RULES = {"rounds": 2, "p_win": 0.48, "odds": 1.0, "stake": 10.0}
+CASINO_GAINS = torch.arange(-40.0, 41.0, 5.0, dtype=torch.float64)
+
+
+def test_casino_deviation_gain_of_a_neutral_agent_is_a_rounds_expected_loss():
+    from cptmarl.verify import exact_casino_epsilon
+
+    neutral = CPTParams.risk_neutral()
+    always = torch.ones(2, len(CASINO_GAINS))
+    e = exact_casino_epsilon(always, CASINO_GAINS, neutral, **CASINO_RULES)
+    # at every state, not betting this round saves 10 * (0.52 - 0.48) in expectation
+    assert torch.allclose(e.by_obs_epsilon, torch.full((2 * 17,), 0.4, dtype=torch.float64))
+    assert (e.best_action == 0).all()
+    never = exact_casino_epsilon(0 * always, CASINO_GAINS, neutral, **CASINO_RULES)
+    assert never.epsilon == 0.0 and never.epsilon_ce == 0.0
+
+
+def test_the_sophisticated_policy_has_no_deviation_gain_and_never_betting_has_one():
+    from cptmarl.theory.casino import casino_sophisticated_policy
+    from cptmarl.verify import exact_casino_epsilon
+
+    tk92 = CPTParams(alpha=0.88, beta=0.88, lam=2.25, gamma=0.61, delta=0.69)
+    star = casino_sophisticated_policy(tk92, CASINO_GAINS.tolist(), **CASINO_RULES).theta
+    e = exact_casino_epsilon(star, CASINO_GAINS, tk92, **CASINO_RULES)
+    # 0 up to the later selves' interpolation between the table's gains (steps of 5)
+    assert e.by_obs_epsilon.max() < 2e-3 and e.epsilon < 2e-4
+    # a TK92 self in losses gains by betting (break-even effect); never betting is exploitable
+    never = exact_casino_epsilon(0 * star, CASINO_GAINS, tk92, **CASINO_RULES)
+    assert never.epsilon > 100 * e.epsilon
+    losses = never.by_obs_epsilon.view(2, -1)[1, CASINO_GAINS < 0]
+    assert (losses > 0).all()
+
+
+def test_verify_casino_run_by_exact_from_checkpoint_and_from_its_table(tmp_path):
+    import shutil
+
+    from cptmarl.training.config import load_config
+    from cptmarl.training.evaluate import evaluate
+    from cptmarl.training.runner import train
+
+    run = tmp_path / "casino"
+    overrides = {"iterations": 2, "updates_per_iteration": 3, "num_envs": 8, "seeds": [0, 1]}
+    config = load_config("theory-casino-cpt", overrides={**overrides, "compile": False})
+    train(config, run, progress=False)
+    evaluate(run, episodes=1)
+    summary = verify_run(run, method="exact", threads=1)
+    eps = [r["epsilon"] for r in summary["rows"]]
+    assert [r["method"] for r in summary["rows"]] == ["exact", "exact"] and min(eps) > 0
+    kept = tmp_path / "kept"  # a committed run: no checkpoints, its eval/policy.csv
+    shutil.copytree(run, kept, ignore=shutil.ignore_patterns("checkpoints", "verify"))
+    again = verify_run(kept, threads=1)  # auto: exact only (learned needs the actors)
+    assert [r["epsilon"] for r in again["rows"]] == pytest.approx(eps, abs=1e-5)
+    with pytest.raises(UserError, match="learned method needs the actors"):
+        verify_run(kept, method="learned")

@@ -6,6 +6,8 @@
   common random numbers, selected and scored on independent sample sets;
 - [`exact_auction_epsilon`][cptmarl.verify.exact.exact_auction_epsilon]: the auction against
   linear rivals, from [`cptmarl.theory`][cptmarl.theory];
+- [`exact_casino_epsilon`][cptmarl.verify.exact_casino.exact_casino_epsilon]: the casino, each
+  self's one-step deviation gain with the later selves on the policy;
 - [`learned_epsilon`][cptmarl.verify.learned.learned_epsilon]: best responses trained against
   the frozen other agents (any env; a lower bound).
 
@@ -13,6 +15,7 @@ docs/verify.md explains what ε means for CPT agents and how each method estimat
 """
 
 from cptmarl.verify.exact import ExactEpsilon, exact_auction_epsilon
+from cptmarl.verify.exact_casino import exact_casino_epsilon
 from cptmarl.verify.grid import GridEpsilon, grid_epsilon
 from cptmarl.verify.run import METHODS, verify_reproduction, verify_run
 
@@ -21,6 +24,7 @@ __all__ = [
     "ExactEpsilon",
     "GridEpsilon",
     "exact_auction_epsilon",
+    "exact_casino_epsilon",
     "grid_epsilon",
     "verify_reproduction",
     "verify_run",

@@ -36,6 +36,7 @@ from cptmarl.verify.exact import auction_rival_slope, exact_auction_epsilon
 from cptmarl.verify.grid import JointPolicy, grid_epsilon, is_mean_judge
 
 METHODS = ("auto", "grid", "learned", "exact")
+F64 = torch.float64
 #: Columns of ``epsilon.csv`` (utility units unless ``_ce``: certainty equivalents, money).
 EPSILON_COLUMNS = (
     "seed",
@@ -121,14 +122,14 @@ def learner_joint_policy(learner: Any, chunk: int = 65_536) -> JointPolicy:
     return run
 
 
-def _choose_methods(method: str, env: Any, exact_ok: bool) -> list[str]:
+def _choose_methods(method: str, env: Any, exact_ok: bool, learned_ok: bool = True) -> list[str]:
     if method not in METHODS:
         raise UserError(f"--method {method!r} is unknown; choose one of {', '.join(METHODS)}")
     grid_ok = has_action_grid(env)
     if method == "auto":
         if grid_ok:
             return ["grid", "exact"] if exact_ok else ["grid"]
-        return ["learned"]
+        return (["exact"] if exact_ok else []) + (["learned"] if learned_ok else [])
     if method == "grid" and not grid_ok:
         why = "is not one-shot" if not is_one_shot(env) else "declares no action grid"
         raise UserError(
@@ -137,8 +138,9 @@ def _choose_methods(method: str, env: Any, exact_ok: bool) -> list[str]:
         )
     if method == "exact" and not exact_ok:
         raise UserError(
-            "--method exact: no closed form here; exact needs the auction with every rival on "
-            "one fixed linear rule (bne or {linear: SLOPE}); use --method grid or learned"
+            "--method exact: no closed form here; exact needs the casino, or the auction with "
+            "every rival on one fixed linear rule (bne or {linear: SLOPE}); use --method grid "
+            "or learned"
         )
     return [method]
 
@@ -218,9 +220,11 @@ def verify_run(
         config = load_config(run_dir / "config.yaml")
         setup = build(config)
         env = setup.envs[0]
-        joint = tabulated_joint_policy(
-            run_dir, config.env, list(config.seeds), setup.agent_names, setup.learner.A, env
-        )
+        joint = None  # the casino's exact method reads its table itself
+        if config.env != "casino":
+            joint = tabulated_joint_policy(
+                run_dir, config.env, list(config.seeds), setup.agent_names, setup.learner.A, env
+            )
         source = f"{kept} (linear between integer values)" if config.env == "auction" else kept
         policy_iteration = int(config.iterations)
     else:
@@ -244,7 +248,8 @@ def verify_run(
         if config.env == "auction":
             rivals = [risks[j].policy for j in range(len(names)) if j != i]
             slope = auction_rival_slope(rivals, len(names))
-        for m in _choose_methods(method, env0, slope is not None):
+        exact_ok = slope is not None or config.env == "casino"
+        for m in _choose_methods(method, env0, exact_ok, learned_ok=kept is None):
             log(f"verify: {names[i]} ({label}) by {m} ...")
             common = {"agent": names[i], "method": m, "objective": objective, "judge": label}
             start = time.perf_counter()
@@ -257,6 +262,13 @@ def verify_run(
                 wall = (time.perf_counter() - start) / S
                 for s, r in zip(config.seeds, results, strict=True):
                     rows.append(_row(s, common, r, wall))
+                continue
+            if m == "exact" and config.env == "casino":
+                results, states = _exact_casino(run_dir, setup, i, params, kept is not None)
+                wall = (time.perf_counter() - start) / S
+                for s, r in zip(config.seeds, results, strict=True):
+                    rows.append(_row(s, common, r, wall))
+                    by_obs.extend(_casino_obs_rows(s, common, states, r))
                 continue
             grid = env0.verify_grid(i, n_obs=n_obs, n_actions=n_actions)
             if m == "grid":
@@ -359,6 +371,55 @@ def _exact(setup, grid, joint, i, params, slope) -> list[Any]:
     return [
         exact_auction_epsilon(grid, bids[s], params, n - 1, slope, env.v_max)
         for s in range(bids.shape[0])
+    ]
+
+
+def _exact_casino(run_dir: Path, setup, i: int, params, from_table: bool):
+    """Exact casino ε of agent ``i`` for every seed (``cptmarl.verify.exact_casino``), from its
+    exposures on T6's grid: the run's ``eval/policy.csv``, or its actors evaluated there."""
+    from cptmarl.training.evaluate import casino_policy_rows
+    from cptmarl.verify.exact_casino import exact_casino_epsilon
+    from cptmarl.verify.tabulated import read_table
+
+    config, env = setup.config, setup.envs[0]
+    name = setup.agent_names[i]
+    if from_table:
+        rows = [r for r in read_table(run_dir / "eval" / "policy.csv") if r["agent"] == name]
+    else:
+        rows = casino_policy_rows(setup.learner, env, config.seeds, setup.agent_names)
+        rows = [r for r in rows if r["agent"] == name]
+    rules = env.config
+    gains = sorted({float(r["gain"]) for r in rows})
+    theta = torch.full((len(config.seeds), rules.rounds, len(gains)), float("nan"), dtype=F64)
+    for r in rows:
+        seed = int(r["seed"])
+        if seed in config.seeds:
+            s = config.seeds.index(seed)
+            theta[s, int(r["round"]), gains.index(float(r["gain"]))] = float(r["theta"])
+    if theta.isnan().any():
+        raise UserError(f"the casino policy of {name!r} misses states of its grid; evaluate again")
+    g = torch.tensor(gains, dtype=F64)
+    kw = dict(rounds=rules.rounds, p_win=rules.p_win, odds=rules.odds, stake=rules.stake)
+    results = [exact_casino_epsilon(theta[s], g, params, **kw) for s in range(theta.shape[0])]
+    states = [(t, gain) for t in range(rules.rounds) for gain in gains]
+    return results, states
+
+
+def _casino_obs_rows(seed: int, common: dict[str, Any], states, r: Any) -> list[dict[str, Any]]:
+    return [
+        {
+            "seed": seed,
+            "agent": common["agent"],
+            "method": common["method"],
+            "obs_label": f"gain at round {t}",
+            "obs": _num(gain),
+            "epsilon": _num(r.by_obs_epsilon[k]),
+            "epsilon_ce": _num(r.by_obs_epsilon_ce[k]),
+            "action_label": "exposure",
+            "best_action": _num(r.best_action[k]),
+            "policy_action": _num(r.policy_action[k]),
+        }
+        for k, (t, gain) in enumerate(states)
     ]
 
 

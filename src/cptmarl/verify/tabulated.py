@@ -20,15 +20,16 @@ import torch
 from cptmarl.errors import UserError
 from cptmarl.verify.grid import JointPolicy
 
-#: The evaluation table that holds each one-shot env's policy.
-TABLES = {"auction": "eval/bids.csv", "lottery": "eval/lottery.csv"}
+#: The evaluation table that holds each env's policy: the whole of it in the one-shot envs;
+#: the casino's exposures on theory check T6's grid of states (what its exact method reads).
+TABLES = {"auction": "eval/bids.csv", "lottery": "eval/lottery.csv", "casino": "eval/policy.csv"}
 
 
 def has_policy_table(run_dir: Path, env: str) -> bool:
     return env in TABLES and (Path(run_dir) / TABLES[env]).is_file()
 
 
-def _read(path: Path) -> list[dict[str, str]]:
+def read_table(path: Path) -> list[dict[str, str]]:
     try:
         with path.open(newline="") as f:
             return list(csv.DictReader(f))
@@ -42,7 +43,7 @@ def tabulated_joint_policy(
     """The joint policy of every seed and agent from the run's evaluation table (module
     docstring): per-agent observations ``[E, d_j]`` -> actions ``[S, N, E, action_width]``."""
     path = Path(run_dir) / TABLES[env_name]
-    rows = _read(path)
+    rows = read_table(path)
     S, N = len(seeds), len(names)
     where = {(int(r["seed"]), r["agent"]): r for r in rows}
     try:
