@@ -180,3 +180,30 @@ def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
         assert (to_eq <= T3_EQ_MARGIN).all(), (agent, to_eq)
     to_eq, to_bne = (np.mean([d[k] for d in distances.values()]) for k in (0, 1))
     assert to_eq < to_bne, (to_eq, to_bne)
+
+
+@pytest.mark.slow
+def test_no_six_bidder_seed_collapses(tmp_path):
+    """T2 with six bidders on five fresh seeds (about 5 minutes: marked slow), issue 43's test.
+
+    Without the critic-guided action search a seed could collapse to a bid of 1.8 at every
+    value, which never wins against five Bayes-Nash bidders (55% of v_max from the best
+    response; docs/learner.md, "Why single seeds fail"). The checked range [65, 90] is where the
+    best response wins with probability >= 5%, so every seed's bid there must win with some
+    probability, and the seeds' mean distance to the best response must meet T2's 1.5%.
+    Per-seed 1.5% is not asserted: the interior's flat optimum read through a noisy critic puts
+    single seeds beyond it (docs/theory-checks/seeds-10-29/seed_tails.md).
+    """
+    from cptmarl.theory.auction import win_probability
+
+    seeds = [30, 31, 32, 33, 34]
+    run = _train_theory(tmp_path, "theory-br6-cpt", seeds)
+    to_br, _ = _theory_distance(run, "theory-br6-cpt")["bidder_0"]
+    from cptmarl.reproduction import stats
+    from cptmarl.reproduction import theory_checks as tc
+
+    data = stats.load_run(run, name="theory-br6-cpt")
+    _, bids = tc._bids(data, "bidder_0")  # [seeds, values]
+    wins = win_probability(torch.as_tensor(bids), 5, 5 / 6, 100.0)
+    assert (wins.min(dim=1).values > 0.01).all(), wins.min(dim=1).values
+    assert to_br.mean() <= T2_BR_MARGIN, to_br
