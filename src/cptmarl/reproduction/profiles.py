@@ -139,6 +139,8 @@ PROFILES: dict[str, dict[str, Any]] = {
                 "hidden": [128, 128],
                 "compile": False,
                 "threads": 1,
+                # the presets' critic-only start, 10% of the run as there (10 of 100)
+                "actor_warmup": 2,
             },
             # one theory check that holds in the demo: T5 at 75 iterations x 40 updates x batch
             # 128 (seeds 0-2: 1.30% [1.09, 1.42] of v_max from the best response, tolerance 2%,
@@ -148,11 +150,12 @@ PROFILES: dict[str, dict[str, Any]] = {
                 "iterations": 75,
                 "updates_per_iteration": 40,
                 "batch_size": 128,
+                "actor_warmup": 8,
             },
             # the lottery agents' own width (the 128 above is for the bidders)
-            "theory-fourfold": {"hidden": [64, 64]},
-            "theory-casino-cpt": {"hidden": [64, 64]},
-            "theory-casino-neutral": {"hidden": [64, 64]},
+            "theory-fourfold": {"hidden": [64, 64], "actor_warmup": 4},  # its preset's 20%
+            "theory-casino-cpt": {"hidden": [64, 64], "actor_warmup": 0},  # as its preset
+            "theory-casino-neutral": {"hidden": [64, 64], "actor_warmup": 0},
         },
     },
     "tiny": {
@@ -187,6 +190,7 @@ PROFILES: dict[str, dict[str, Any]] = {
                 "checkpoint_every": 1,
                 "compile": False,
                 "threads": 1,
+                "actor_warmup": 0,
             },
         },
     },

@@ -16,6 +16,9 @@ n_atoms: 8
 preact_limit: 2.0
 # critic-guided action search (docs/learner.md): the same setting in every theory preset
 action_search: 16
+# the actor waits 10 iterations for an informed critic: one that follows an untrained critic can
+# collapse to a bid that never wins, where every return is 0 (docs/learner.md)
+actor_warmup: 10
 iterations: 100
 # the run's policy is the average of the actor's actions over the second half: closer to the
 # best response than the last actor on seeds 0-4 and 5-9 (docs/theory-checks/README.md, T5)

@@ -16,6 +16,9 @@ n_atoms: 8
 preact_limit: 2.0
 # critic-guided action search (docs/learner.md): the same setting in every theory preset
 action_search: 16
+# the actor waits 10 iterations for an informed critic: one that follows an untrained critic can
+# collapse to a bid that never wins, where every return is 0 (docs/learner.md)
+actor_warmup: 10
 iterations: 160
 # self-play: the learners circle the equilibrium; the run's policy is the average of their
 # actions over its second half, fitted as one network (docs/learner.md, "Self-play")
