@@ -187,3 +187,27 @@ def write_seed_tails(runs: dict[str, RunData], out_dir: Path, title: str) -> lis
         write_json(Path(out_dir) / "seed_tails.json", rows)
         atomic_write_text(Path(out_dir) / "seed_tails.md", render_markdown(rows, title))
     return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m cptmarl.reproduction.seed_tails RUN_DIR ... --out DIR [--title TEXT]``: the
+    table for runs trained outside a reproduction (each folder named after its preset, with its
+    ``eval/``, as ``cptmarl evaluate`` writes it)."""
+    import argparse
+
+    from cptmarl.reproduction.stats import load_run
+
+    parser = argparse.ArgumentParser(prog="python -m cptmarl.reproduction.seed_tails")
+    parser.add_argument("runs", nargs="+", type=Path)
+    parser.add_argument("--out", required=True, type=Path)
+    parser.add_argument("--title", default="Every seed of the theory checks")
+    args = parser.parse_args(argv)
+    runs = {Path(r).name: load_run(Path(r), Path(r).name) for r in args.runs}
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    rows = write_seed_tails(runs, args.out, args.title)
+    print(render_markdown(rows, args.title) if rows else "no theory check's run among these")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
