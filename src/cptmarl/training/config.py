@@ -213,6 +213,9 @@ _INT_KEYS = (
     "threads",
     "checkpoint_every",
     "min_terminal",
+    "actor_warmup",
+    "action_search",
+    "action_search_rows",
 )
 _ADAPTIVE_INT_KEYS = ("freeze_iterations", "update_every")
 
