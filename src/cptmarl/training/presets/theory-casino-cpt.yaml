@@ -15,8 +15,8 @@ critic_input: own
 distribution: quantile
 n_quantiles: 64
 preact_limit: 2.0
-# critic-guided action search (docs/learner.md): the same setting in every theory preset
-action_search: 16
+# no critic-guided action search: on 20 fresh seeds it made the neutral agent bet on 3 (it
+# chases the critic's noise near an optimum at the end of the range; docs/theory-checks/seeds-10-29)
 iterations: 100
 num_envs: 64
 steps_per_iteration: 4
