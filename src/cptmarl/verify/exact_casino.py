@@ -100,7 +100,7 @@ def exact_casino_epsilon(
 ) -> ExactEpsilon:
     """Exact ε of a casino policy whose exposures on the grid ``rounds x gains`` are
     ``theta`` ``[rounds, G]``: the deviation gains of
-    [`deviation_values`][cptmarl.verify.exact_casino.deviation_values], averaged over the grid's
+    ``deviation_values``, averaged over the grid's
     states (per-state tensors ``[rounds * G]``, round-major)."""
     v_pol, v_best, best = deviation_values(
         theta, gains, params, rounds=rounds, p_win=p_win, odds=odds, stake=stake
