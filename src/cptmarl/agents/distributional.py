@@ -394,7 +394,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
             gain = self._learners(batch.gain.transpose(1, 2))  # [S, L, B]
             discount = batch.gain_discount.unsqueeze(1)  # [S, 1, B]
         target_rows = None
-        if search is not None:
+        if search is not None and train_actor:  # the critic-only warm-up: no actor step
             target_rows = self._search_targets(batch, search, params, is_cpt, gain, discount)
 
         def actor_objective(actor):

@@ -393,7 +393,9 @@ class CPTMADDPG(ActorAveraging):
                     spec.min_terminal,
                 )
         scale, clipped = actor_scale(phi, spec.nu, spec.exp_clip)
-        target_rows = None if search is None else self._search_targets(batch, search)
+        # the critic-only warm-up takes no actor step: nothing to search for
+        searching = search is not None and train_actor
+        target_rows = self._search_targets(batch, search) if searching else None
 
         def actor_objective(actor):
             pre = actor.pre_activation(obs_g)
