@@ -82,7 +82,6 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/rollout.py
 	$(BIN)/python benchmarks/learner.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compile.py
-	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/compiled_adam.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/checkpoints.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/quantile_loss.py
 	$(BIN)/python benchmarks/allocator.py
@@ -90,6 +89,7 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/fit.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/verify.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/scaling.py
 
 # The CUDA tests and GPU timings into benchmarks/results/gpu.md ("not measured" without a GPU).
 bench-gpu: $(STAMP)
@@ -104,22 +104,12 @@ COMPILE ?= 1
 # one system's time moves by up to 1.6x from round to round with the host, and 2-round calls
 # gave 4.1-5.5x the tutorial where the 4-round one gave 6.07x (benchmarks/results/peers.md)
 PEERS_ROUNDS ?= 4
-PEERS_OUT = benchmarks/results/$(if $(filter 0,$(COMPILE)),peers-eager,peers).md
-PEERS_PY = $(if $(filter 0,$(COMPILE)),$(CURDIR)/$(BIN)/python,$(CURDIR)/benchmarks/cptmarl_compiled.sh)
+# Spread's agents (and landmarks) for every system; several (PEERS_AGENTS="3 6 12 24") write
+# benchmarks/results/peers-scaling.md with one row of ratios per N
+PEERS_AGENTS ?= 3
 bench-peers: $(STAMP)
-	@test -f $(PEERS) || { echo "bench-peers needs the peers script at $(PEERS) (set PEERS=...)"; exit 2; }
-	@# the script summarises every run folder it finds: an earlier call's with more rounds too
-	rm -rf "$${PEERS_DIR:-$${TMPDIR:-/tmp}/cptmarl-peers}/runs"
-	{ echo '# cptmarl vs peers'; echo; \
-	  echo 'Command: `make bench-peers COMPILE=$(COMPILE) PEERS_ROUNDS=$(PEERS_ROUNDS)` (THREADS="1 2" $(PEERS) 15 $(PEERS_ROUNDS); cptmarl $(if $(filter 0,$(COMPILE)),with eager updates,with --compile))'; \
-	  echo "Machine: $$(nproc) cores, $$(date -u +%Y-%m-%d)"; echo; \
-	  THREADS="1 2" CPT_PY=$(PEERS_PY) bash $(PEERS) 15 $(PEERS_ROUNDS) 2>/dev/null | grep -v '^round'; } \
-	  > $(PEERS_OUT).tmp
-	$(BIN)/python benchmarks/peers_one_thread.py < $(PEERS_OUT).tmp > $(PEERS_OUT).one-thread
-	cat $(PEERS_OUT).one-thread >> $(PEERS_OUT).tmp
-	rm $(PEERS_OUT).one-thread
-	mv $(PEERS_OUT).tmp $(PEERS_OUT)
-	cat $(PEERS_OUT)
+	$(BIN)/python benchmarks/peers.py --script $(PEERS) --rounds $(PEERS_ROUNDS) \
+	  --agents $(PEERS_AGENTS) $(if $(filter 0,$(COMPILE)),--no-compile)
 
 clean:
 	rm -rf $(VENV) $(LATEST) build dist site src/*.egg-info .pytest_cache .ruff_cache

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import torch
-from harness import cpu_model, write_results
+from harness import calls_for, cpu_model, interleaved_best_of, write_results
 
 from cptmarl.cpt import CPTParams, cpt_estimate, stack_params, utility, weight_gain, weight_loss
 
@@ -56,24 +56,10 @@ def segment_sum(samples: torch.Tensor, params: CPTParams) -> torch.Tensor:
 
 
 def bench(fns: dict[str, object], min_time: float = 0.1, repeats: int = 9) -> dict[str, float]:
-    """Seconds per call of each function: the best of ``repeats`` rounds, each round running
-    every function in turn for about ``min_time`` (interleaving keeps the comparison fair when
-    other processes share the CPU; the best round is the least disturbed one)."""
-    loops = {}
-    for name, fn in fns.items():
-        fn()
-        t0 = time.perf_counter()
-        fn()
-        loops[name] = max(1, int(min_time / max(time.perf_counter() - t0, 1e-7)))
-    best = dict.fromkeys(fns, float("inf"))
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            n = loops[name]
-            t0 = time.perf_counter()
-            for _ in range(n):
-                fn()
-            best[name] = min(best[name], (time.perf_counter() - t0) / n)
-    return best
+    """Seconds per call of each function: the best of ``repeats`` interleaved rounds, each
+    running every function for about ``min_time`` (the best round is the least disturbed)."""
+    calls = [calls_for(fn, min_time) for fn in fns.values()]
+    return dict(zip(fns, interleaved_best_of(list(fns.values()), calls, repeats, 0), strict=True))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,12 +22,15 @@ from typing import Any
 
 
 def interleaved_rounds(
-    fns: list[Callable[[], Any]], repeats: int, rounds: int = 5, warmup: int = 10
+    fns: list[Callable[[], Any]], repeats: int | Sequence[int], rounds: int = 5, warmup: int = 10
 ) -> list[list[float]]:
     """Mean seconds per call of each of ``fns`` in each of ``rounds`` rounds of ``repeats``
-    calls (after ``warmup`` calls of each), the rounds taken in turn (round 1 of each, then round
-    2 of each, ...), so that every function is timed across the same stretch of the machine's
-    time. Returns ``[function][round]``."""
+    calls (one count for all, or one per function; after ``warmup`` calls of each), the rounds
+    taken in turn (round 1 of each, then round 2 of each, ...), so that every function is timed
+    across the same stretch of the machine's time. Returns ``[function][round]``."""
+    counts = [repeats] * len(fns) if isinstance(repeats, int) else list(repeats)
+    if len(counts) != len(fns):
+        raise ValueError(f"{len(counts)} repeat counts for {len(fns)} functions")
     for fn in fns:
         for _ in range(warmup):
             fn()
@@ -35,14 +38,23 @@ def interleaved_rounds(
     for _ in range(rounds):
         for i, fn in enumerate(fns):
             t0 = time.perf_counter()
-            for _ in range(repeats):
+            for _ in range(counts[i]):
                 fn()
-            times[i].append((time.perf_counter() - t0) / repeats)
+            times[i].append((time.perf_counter() - t0) / counts[i])
     return times
 
 
+def calls_for(fn: Callable[[], Any], seconds: float) -> int:
+    """How many calls of ``fn`` take about ``seconds`` (from one timed call after one
+    untimed): a repeat count that gives fast and slow functions rounds of like length."""
+    fn()
+    t0 = time.perf_counter()
+    fn()
+    return max(1, int(seconds / max(time.perf_counter() - t0, 1e-7)))
+
+
 def interleaved_best_of(
-    fns: list[Callable[[], Any]], repeats: int, rounds: int = 5, warmup: int = 10
+    fns: list[Callable[[], Any]], repeats: int | Sequence[int], rounds: int = 5, warmup: int = 10
 ) -> list[float]:
     """The best round of each of ``fns``, their rounds taken in turn
     (``interleaved_rounds``): the least disturbed estimate of each."""

@@ -14,15 +14,15 @@ benchmarks/results/quantile_loss.md.
 
 from __future__ import annotations
 
+import functools
 import platform
 import sys
-import time
 from pathlib import Path
 
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import cpu_model, write_results  # noqa: E402
+from harness import cpu_model, interleaved_best_of, write_results  # noqa: E402
 
 from cptmarl.agents.distributional import _pairwise_quantile_huber, quantile_levels  # noqa: E402
 
@@ -60,16 +60,8 @@ def main() -> None:
         (g1, v1), (g2, v2) = (f(pred, target) for f in arms.values())
         torch.testing.assert_close(v1, v2)
         torch.testing.assert_close(g1, g2)
-        best = {k: float("inf") for k in arms}
-        for _ in range(5):
-            for k, f in arms.items():
-                for _ in range(5):
-                    f(pred, target)
-                t0 = time.perf_counter()
-                for _ in range(50):
-                    f(pred, target)
-                best[k] = min(best[k], (time.perf_counter() - t0) / 50)
-        one, two = best["one loop (shipped)"], best["autograd through the pairs"]
+        calls = [functools.partial(f, pred, target) for f in arms.values()]
+        one, two = interleaved_best_of(calls, repeats=50, rounds=5, warmup=5)
         rows.append(f"| {label} | {one * 1e3:.2f} | {two * 1e3:.2f} | {two / one:.2f}x |")
         print(rows[-1], flush=True)
     lines = [

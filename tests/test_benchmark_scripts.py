@@ -5,6 +5,7 @@ from __future__ import annotations
 import importlib
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -90,6 +91,11 @@ def test_interleaved_best_of_takes_the_rounds_in_turn():
     assert len(best) == 2 and all(0.0 <= b < 1.0 for b in best)
     # after 10 warm-up calls each: a a b b, three times
     assert order[20:] == ["a", "a", "b", "b"] * 3
+    order.clear()  # one repeat count per function: rounds of like length for fast and slow
+    interleaved_best_of([lambda: order.append("a"), lambda: order.append("b")], [3, 1], 2, 0)
+    assert order == ["a", "a", "a", "b"] * 2
+    with pytest.raises(ValueError, match="2 repeat counts for 1 functions"):
+        interleaved_best_of([lambda: None], [1, 2])
 
 
 def test_paired_ratio_is_the_median_of_the_rounds_ratios():
@@ -178,3 +184,70 @@ def test_profile_beside_floors_trains_the_same_run_and_records_its_floor(tmp_pat
     ratio = sum(walls.values()) / during.floor_s
     assert any(line.startswith("| tiny | 2 |") and f"{ratio:.2f}x |" in line for line in lines)
     assert any(f"({ratio:.2f}x; target <= 1.3x" in line for line in lines)
+
+
+PEERS_TABLE = """\
+| run | collect s/iter | train s/iter | total s/iter |
+|---|---|---|---|
+| benchmarl_t1_r1 | 0.5 | 1.4 | 2.0 |
+| benchmarl_t2_r1 | 0.5 | 1.2 | 1.8 |
+| cptmarl_t1_r1 | 0.1 | 0.4 | 0.5 |
+| cptmarl_t2_r1 | 0.1 | 0.3 | 0.4 |
+| cptmarl5_t1_r1 | 0.1 | 1.9 | 2.0 |
+| torchrl_t1_r1 | 0.5 | 1.5 | 2.5 |
+| torchrl_t1_r2 | 0.5 | 1.5 | 2.2 |
+torchrl / cptmarl per iteration: 5.50x
+"""
+
+
+def test_peers_ratios_take_each_systems_best_round_overall_and_at_one_thread():
+    peers = _benchmark("peers")
+    best = peers.best_totals(PEERS_TABLE)
+    assert best == {"benchmarl": 1.8, "cptmarl": 0.4, "cptmarl5": 2.0, "torchrl": 2.2}
+    r = peers.ratios(best)
+    assert r["torchrl"] == pytest.approx(2.2 / 0.4) and r["benchmarl"] == pytest.approx(4.5)
+    assert r["torchrl x5"] == pytest.approx(5 * 2.2 / 2.0)
+    one = peers.ratios(peers.best_totals(PEERS_TABLE, threads=1))
+    assert one["benchmarl"] == pytest.approx(2.0 / 0.5)
+    assert peers.table_rows(PEERS_TABLE).count("\n") == 8  # the script's own ratio line dropped
+    assert peers.ratios({"torchrl": 1.0}) == {}  # no cptmarl row: no ratio
+
+
+def test_peers_writes_a_results_file_from_a_table(tmp_path):
+    table, out = tmp_path / "table.txt", tmp_path / "peers.md"
+    table.write_text(PEERS_TABLE)
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--from-table", str(table)]
+    done = subprocess.run([*cmd, "--agents", "3", "12", "--out", str(out)], capture_output=True)
+    assert done.returncode == 0, done.stderr
+    text = out.read_text()
+    assert "| 12 | 0.400 | 2.200 | 1.800 | 5.50x / 4.50x | 5.50x / 4.50x |" in text
+    assert "- one thread: benchmarl / cptmarl per iteration: **4.00x**" in text
+
+
+def test_scaling_replay_part_times_every_agent_count(tmp_path):
+    out = tmp_path / "scaling.md"
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "scaling.py"), "replay"]
+    cmd += ["--replay-agents", "2", "3", "--replay-rows", "400", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = [line for line in out.read_text().splitlines() if line.startswith(("| 2 |", "| 3 |"))]
+    assert len(rows) == 2 and all(float(r.split("|")[2]) > 0 for r in rows)
+
+
+def test_every_benchmark_is_listed_and_every_results_file_has_a_writer():
+    """benchmarks/README.md names every script, and every file in results/ is written by a
+    script that make bench runs or is a record the README names."""
+    bench = ROOT / "benchmarks"
+    readme = (bench / "README.md").read_text()
+    makefile = (ROOT / "Makefile").read_text()
+    libraries = {"harness", "gemm_replay", "loop_maddpg", "paper_profile_runs"}
+    scripts = {p.stem for p in bench.glob("*.py")} - libraries
+    assert {s for s in scripts if f"`{s}.py`" not in readme} == set()
+    made = set(
+        re.findall(r"benchmarks/(\w+)\.py", makefile.split("\nbench:", 1)[1].split("\n\n")[0])
+    )
+    assert made <= scripts
+    for result in (bench / "results").iterdir():
+        stem = result.name.split(".")[0]
+        writer = stem.split("-")[0] if stem.startswith("peers") else stem
+        assert writer in made or writer == "peers" or result.name in readme, result.name
