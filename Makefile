@@ -32,15 +32,10 @@ test: $(STAMP)
 	$(BIN)/ruff format --check .
 	OMP_NUM_THREADS=1 $(BIN)/pytest -n $(TEST_WORKERS) --dist loadscope
 
-# The slow tests (@pytest.mark.slow: learning at the presets' budgets, minutes each), which
-# `make test` and CI leave out.
+# The slow tests (@pytest.mark.slow: learning at the presets' budgets, minutes each; Ray on a
+# simulated cluster and killed drivers, docs/sweeps.md), which `make test` and CI leave out.
 test-slow: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow -n $(TEST_WORKERS) --dist loadscope
-
-# The slow tests (long learning checks; Ray on a simulated cluster, killed drivers: see
-# docs/sweeps.md). Not part of `make test`; CI may skip them.
-test-slow: $(STAMP)
-	OMP_NUM_THREADS=1 $(BIN)/pytest -m slow
 
 # The docs site (mkdocs.yml: docs/*.md and the API reference from the docstrings) into site/;
 # --strict: any warning (a broken link, a docstring mkdocstrings cannot read) fails the build.
