@@ -22,10 +22,11 @@ from pathlib import Path
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from harness import cpu_model, interleaved_best_of, write_results  # noqa: E402
+from harness import cpu_model, interleaved_rounds, paired_ratio, write_results  # noqa: E402
 
 from cptmarl.agents.distributional import _pairwise_quantile_huber, quantile_levels  # noqa: E402
 
+ROUNDS = 15  # interleaved rounds per arm: the host drifts by up to 1.6x between minutes
 M = 64  # the casino's atoms (theory-casino-*) and the variant's default
 SHAPES = ((10, 256, "the casino presets: 10 seeds x 256 rows"), (1, 1024, "1 seed x 1024 rows"))
 
@@ -61,8 +62,12 @@ def main() -> None:
         torch.testing.assert_close(v1, v2)
         torch.testing.assert_close(g1, g2)
         calls = [functools.partial(f, pred, target) for f in arms.values()]
-        one, two = interleaved_best_of(calls, repeats=50, rounds=5, warmup=5)
-        rows.append(f"| {label} | {one * 1e3:.2f} | {two * 1e3:.2f} | {two / one:.2f}x |")
+        rounds = interleaved_rounds(calls, repeats=50, rounds=ROUNDS, warmup=5)
+        one, two = min(rounds[0]), min(rounds[1])
+        paired = paired_ratio(rounds[1], rounds[0])
+        rows.append(
+            f"| {label} | {one * 1e3:.2f} | {two * 1e3:.2f} | {two / one:.2f}x | {paired:.2f}x |"
+        )
         print(rows[-1], flush=True)
     lines = [
         "# Compiled quantile-Huber loss and gradient",
@@ -71,11 +76,13 @@ def main() -> None:
         f"Machine: {cpu_model()}, 1 torch thread, torch {torch.__version__}, "
         f"Python {platform.python_version()}",
         "",
-        f"Loss and gradient of {M} predicted against {M} target atoms per row, compiled; best of 5"
-        " interleaved rounds of 50 calls. Values and gradients agree (`assert_close`).",
+        f"Loss and gradient of {M} predicted against {M} target atoms per row, compiled; best of "
+        f"{ROUNDS} interleaved rounds of 50 calls, and the median of the rounds' ratios (paired: "
+        "the figure the host's drift moves least). Values and gradients agree (`assert_close`).",
         "",
-        "| rows | one loop (ms) | autograd through the pairs (ms) | speed-up |",
-        "|---|---|---|---|",
+        "| rows | one loop (ms) | autograd through the pairs (ms) | speed-up, best rounds | "
+        "speed-up, paired |",
+        "|---|---|---|---|---|",
         *rows,
         "",
     ]

@@ -4,8 +4,9 @@ Run from the repository root:
 
     OMP_NUM_THREADS=1 .venv/bin/python benchmarks/verify.py
 
-It trains a short `theory-br-cpt` run (a TK92 bidder against a Bayes-Nash bidder, 5 seeds;
-verification costs the same whatever the policy learned, so a few iterations do) and times
+It trains a short `theory-br-cpt` run (a TK92 bidder against a Bayes-Nash bidder, 5 seeds,
+TRAIN_ITERATIONS iterations: the preset's 10 critic-only ones, then actor steps, so that the
+policy is near its best response as a trained run's is; the CIs' width depends on it) and times
 `verify_run` with the grid's defaults (100 values x 201 bids x 2500 samples per set) and with
 the exact method, on 1 and 2 threads. Reported per setting: wall and CPU seconds, the largest
 half-width of the seeds' ε_CE CIs, and how far grid and exact lie apart against the grid's CI.
@@ -33,6 +34,9 @@ from cptmarl.verify import verify_run
 ROOT = Path(__file__).resolve().parent
 
 
+TRAIN_ITERATIONS = 25
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "verify.md")
@@ -46,7 +50,7 @@ def main() -> int:
         config = load_config(
             "theory-br-cpt",
             overrides={
-                "iterations": 3,
+                "iterations": TRAIN_ITERATIONS,
                 "seeds": list(range(args.seeds)),
                 "compile": False,
                 "threads": 1,
@@ -78,9 +82,10 @@ def main() -> int:
         f"Date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
         "",
         f"Run: `theory-br-cpt` (a TK92 bidder against a Bayes-Nash bidder), {args.seeds} seeds, "
-        "3 iterations. Grid: 100 values x 201 bids, 2500 samples per value and bid in each of the "
-        "two sample sets. Whole `verify_run` calls (loading the run, writing verify/ and its "
-        "figure included). Target: grid <= 60 s on 2 cores, CI half-width <= 0.05 CE units.",
+        f"{TRAIN_ITERATIONS} iterations. Grid: 100 values x 201 bids, 2500 samples per value and "
+        "bid in each of the two sample sets. Whole `verify_run` calls (loading the run, writing "
+        "verify/ and its figure included). Target: grid <= 60 s on 2 cores, CI half-width <= "
+        "0.05 CE units.",
         "",
         "| threads | method | wall s | CPU s | largest ε_CE CI half-width |",
         "|---:|---|---:|---:|---:|",
