@@ -562,3 +562,34 @@ def test_cpu_s_counts_the_iterations_cpu_time_not_its_waits():
     row = trainer.run_iteration()[0]
     assert row["wall_s"] >= 0.5
     assert 0.2 <= row["cpu_s"] < 0.45
+
+
+def test_own_action_mlp_is_the_mlp_at_the_changed_input():
+    """own_action_mlp: the first layer split into the base input's product plus the change
+    times its rows; values and gradients as on the changed input, repeats included."""
+    from cptmarl.agents.networks import StackedMLP, own_action_mlp, stacked_mlp
+
+    torch.manual_seed(0)
+    G, B, W, A, K = 4, 5, 13, 2, 3
+    rows = torch.tensor([[9, 10], [11, 12], [9, 10], [11, 11]])  # the last: a padded entry
+    for hidden in ((16, 16), ()):
+        net = StackedMLP(G, W, hidden, 2).double()
+        base = torch.randn(G, B, W, dtype=torch.float64)
+        change = torch.randn(G, B * K, A, dtype=torch.float64, requires_grad=True)
+        keep = torch.ones(A, dtype=torch.float64)
+        keep[1] = 0.0  # network 3's padded entry: its change is 0, as the learner masks it
+        change_used = torch.where(torch.arange(G).view(G, 1, 1) == 3, change * keep, change)
+        changed = base.repeat_interleave(K, dim=1).clone()
+        for g in range(G):
+            for j in range(A):
+                changed[g, :, rows[g, j]] += change_used[g, :, j]
+        ref = stacked_mlp(list(net.weights), list(net.biases), changed)
+        got = own_action_mlp(net.weights, net.biases, base, rows, change_used, repeats=K)
+        torch.testing.assert_close(got, ref, rtol=0, atol=1e-12)
+        wanted = [change, *net.parameters()]
+        for a, b in zip(
+            torch.autograd.grad(got.square().sum(), wanted, retain_graph=True),
+            torch.autograd.grad(ref.square().sum(), wanted),
+            strict=True,
+        ):
+            torch.testing.assert_close(a, b, rtol=0, atol=1e-10)

@@ -195,8 +195,21 @@ def test_a_checkpoint_of_the_old_layout_resumes_to_the_old_uninterrupted_run(tmp
             )
         return
     train(config, run, resume=True, progress=False)
-    assert _rows(run / "metrics.csv") == _rows(LEGACY / "uninterrupted_metrics.csv")
+    got, want = _rows(run / "metrics.csv"), _rows(LEGACY / "uninterrupted_metrics.csv")
+    assert [r.keys() for r in got] == [r.keys() for r in want]
+    for g, w in zip(got, want, strict=True):
+        # the same numbers; the learner has since computed the critic's first layer in another
+        # order (own_action_mlp), which moves float32 losses by rounding (6e-8 measured)
+        numbers = {k: _number(v) for k, v in g.items()}
+        assert numbers == pytest.approx({k: _number(v) for k, v in w.items()}, rel=1e-6, abs=1e-6)
     assert (run / CHECKPOINT).exists()
+
+
+def _number(v: str):
+    try:
+        return float(v)
+    except ValueError:
+        return v
 
 
 @pytest.mark.parametrize("storage", ["memory", "disk"])

@@ -34,6 +34,7 @@ import torch
 
 from cptmarl.agents.action_search import SearchDraws, best_candidate, pull_loss, search_candidates
 from cptmarl.agents.maddpg import CPTMADDPG
+from cptmarl.agents.networks import own_action_mlp
 from cptmarl.agents.replay import Batch
 from cptmarl.cpt import CPTParams, cpt_estimate, cpt_value_batched
 from cptmarl.cpt.params import NUMERIC_FIELDS
@@ -335,14 +336,19 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         if self.spec.critic_input == "own":
             inp = torch.cat([self._learners(obs), self._learners(own)], dim=-1)
             return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
+        # the joint input at the actions ``others``, each learner's own entry changed to its
+        # ``own`` (own_action_mlp: no gradient through the wide observation part)
         x = self._joint(obs.transpose(1, 2), self.obs_index)  # [S, B, Dx]
-        own_slot = self._learners(self.own_slot.expand(1, N, 1, N, 1))  # [1, L, 1, N, 1]
-        mixed = torch.where(
-            own_slot, own.transpose(1, 2).unsqueeze(1), others.transpose(1, 2).unsqueeze(1)
-        )  # [S, L, B, N, A]
-        a_joint = self._joint(mixed, self.act_index)
-        inp = torch.cat([x.unsqueeze(1).expand(-1, a_joint.shape[1], -1, -1), a_joint], dim=-1)
-        return critic(inp.reshape(self.G, B, -1)).view(S, -1, B, self._out_width)
+        a_joint = self._joint(others.transpose(1, 2), self.act_index)  # [S, B, Ax]
+        joint = torch.cat([x, a_joint], dim=-1)
+        L = self.G // S
+        inp = joint.unsqueeze(1).expand(S, L, B, joint.shape[-1]).reshape(self.G, B, -1)
+        mask = self._learners(self.action_mask.view(1, N, 1, self.A))
+        change = (self._learners(own) - self._learners(others)) * mask  # [S, L, B, A]
+        out = own_action_mlp(
+            critic.weights, critic.biases, inp, self.own_rows, change.reshape(self.G, B, -1)
+        )
+        return out.view(S, L, B, self._out_width)
 
     def _update(
         self, batch: Batch, train_actor: bool, adam: dict | None, search: SearchDraws | None = None

@@ -32,8 +32,9 @@ import torch
 from cptmarl.agents.action_search import SearchDraws, best_candidate, pull_loss, search_candidates
 from cptmarl.agents.adaptive import AdaptiveParams
 from cptmarl.agents.critic_layout import CriticLayout
-from cptmarl.agents.functional_adam import adam_state, adam_step_, init_adam_state
-from cptmarl.agents.networks import StackedMLP, groupwise_clip_, polyak_update
+from cptmarl.agents.functional_adam import adam_state, init_adam_state
+from cptmarl.agents.networks import StackedMLP, own_action_mlp, polyak_update
+from cptmarl.agents.optimiser_step import optimiser_step
 from cptmarl.agents.policy_average import ActionRecord, ActorAveraging
 from cptmarl.agents.replay import Batch
 from cptmarl.agents.risk import RiskProfiles, actor_scale, cpt_target, terminal_cpt_value
@@ -147,7 +148,16 @@ class CPTMADDPG(ActorAveraging):
         self.action_mask = torch.zeros(N, self.A, device=self.device)
         for i, a in enumerate(spec.action_dims):
             self.action_mask[i, :a] = 1.0
-        self.own_slot = torch.eye(N, dtype=torch.bool, device=self.device).view(1, N, 1, N, 1)
+        # The central critic's first-layer rows of its agent's own action (the joint input is
+        # everyone's observations, then everyone's actions), [G, A], for own_action_mlp; padded
+        # entries repeat the agent's last real row (their change is always 0).
+        start = sum(spec.obs_dims)
+        rows = []
+        for i, a in enumerate(spec.action_dims):
+            first = start + sum(spec.action_dims[:i])
+            rows.append([first + min(k, a - 1) for k in range(self.A)])
+        owned = torch.tensor([rows[i] for i in owners], dtype=torch.long, device=self.device)
+        self.own_rows = owned.repeat(S, 1)
         # Uniform average of the actors' weights over the iterations it was given (see
         # add_to_average); None until the first.
         self.average_actor: StackedMLP | None = None
@@ -235,16 +245,36 @@ class CPTMADDPG(ActorAveraging):
         flat = per_agent.flatten(-2)
         return flat if index is None else flat.index_select(-1, index)
 
-    def _critic_values(self, critic: StackedMLP, x: torch.Tensor, a_joint: torch.Tensor):
-        """Q of every agent: x ``[S, B, Dx]`` (shared) or ``[S, N, B, Dx]``; a_joint likewise."""
+    def _critic_input(self, x: torch.Tensor, a_joint: torch.Tensor) -> torch.Tensor:
+        """Every critic's input ``[G, B, Dx + Ax]``: x ``[S, B, Dx]`` (shared) or
+        ``[S, N, B, Dx]``; a_joint likewise."""
         S, N = self.S, self.N
         if x.dim() == 3:
             x = x.unsqueeze(1).expand(S, N, *x.shape[1:])
         if a_joint.dim() == 3:
             a_joint = a_joint.unsqueeze(1).expand(S, N, *a_joint.shape[1:])
         inp = torch.cat([x, a_joint], dim=-1)
-        B = inp.shape[2]
-        return critic(inp.reshape(self.G, B, -1)).view(S, N, B, -1).squeeze(-1)
+        return inp.reshape(self.G, inp.shape[2], -1)
+
+    def _critic_values(self, critic: StackedMLP, x: torch.Tensor, a_joint: torch.Tensor):
+        """Q of every agent ``[S, N, B]`` (see ``_critic_input``)."""
+        inp = self._critic_input(x, a_joint)
+        return critic(inp).view(self.S, self.N, inp.shape[1], -1).squeeze(-1)
+
+    def _own_action_values(
+        self, critic, inp: torch.Tensor, own: torch.Tensor, taken: torch.Tensor, repeats: int = 1
+    ) -> torch.Tensor:
+        """Q of every agent ``[S, N, B * repeats]`` at ``inp`` (``_critic_input`` with the
+        actions taken) with each agent's own action ``taken`` ``[S, N, B, A]`` replaced by
+        ``own`` ``[S, N, B * repeats, A]`` (row ``b * repeats + k`` replaces row ``b``'s):
+        [`own_action_mlp`][cptmarl.agents.networks.own_action_mlp]."""
+        S, N, A = self.S, self.N, self.A
+        if repeats > 1:
+            taken = taken.repeat_interleave(repeats, dim=2)
+        change = (own - taken) * self.action_mask.view(1, N, 1, A)
+        change = change.reshape(self.G, -1, A)
+        q = own_action_mlp(critic.weights, critic.biases, inp, self.own_rows, change, repeats)
+        return q.view(S, N, -1)
 
     @torch.no_grad()
     def _next_values(self, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -369,10 +399,11 @@ class CPTMADDPG(ActorAveraging):
 
         layout = self.layout
         actions_own = batch.actions.transpose(1, 2)  # [S, N, B, A]
+        inp = self._critic_input(x, a_joint) if layout is None else None  # [G, B, W]
 
         def critic_objective(critic):
             if layout is None:
-                q = self._critic_values(critic, x, a_joint)
+                q = critic(inp).view(S, N, B)
             else:
                 q = layout.values(critic, batch.obs, actions_own, batch.actions).squeeze(-1)
             loss = self._masked((q - target).pow(2).mean(-1))  # [S, N]
@@ -404,9 +435,8 @@ class CPTMADDPG(ActorAveraging):
             if layout is not None:  # own action mu_i, the others' from the batch
                 own = mu.transpose(1, 2)
                 q_pi = layout.values(self.critic, batch.obs, own, batch.actions).squeeze(-1)
-            else:
-                mixed = torch.where(self.own_slot, mu.unsqueeze(1), batch.actions.unsqueeze(1))
-                q_pi = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
+            else:  # the same Q as at the mixed joint action, without its input's gradient
+                q_pi = self._own_action_values(self.critic, inp, mu.transpose(1, 2), actions_own)
             loss = -(scale * q_pi.mean(-1)) + self._saturation(pre)  # [S, N]
             if target_rows is not None:
                 rows = mu.transpose(1, 2)[:, :, : search.rows]  # [S, N, R, A]
@@ -441,58 +471,23 @@ class CPTMADDPG(ActorAveraging):
         cands = cands * self.action_mask.view(1, N, 1, 1, A)
         K = cands.shape[-2]
         own = cands.reshape(S, N, R * K, A)
-        obs_k = batch.obs[:, :R].repeat_interleave(K, dim=1)  # [S, R*K, N, D]
-        actions_k = batch.actions[:, :R].repeat_interleave(K, dim=1)  # [S, R*K, N, A]
         if self.layout is not None:
+            obs_k = batch.obs[:, :R].repeat_interleave(K, dim=1)  # [S, R*K, N, D]
+            actions_k = batch.actions[:, :R].repeat_interleave(K, dim=1)  # [S, R*K, N, A]
             q = self.layout.values(self.critic, obs_k, own, actions_k).squeeze(-1)
-        else:
-            mixed = torch.where(
-                self.own_slot, own.transpose(1, 2).unsqueeze(1), actions_k.unsqueeze(1)
+        else:  # the K candidates of a row share the product of its observations
+            actions = batch.actions[:, :R]
+            inp = self._critic_input(
+                self._joint(batch.obs[:, :R], self.obs_index), self._joint(actions, self.act_index)
             )
-            x = self._joint(obs_k, self.obs_index)
-            q = self._critic_values(self.critic, x, self._joint(mixed, self.act_index))
+            q = self._own_action_values(self.critic, inp, own, actions.transpose(1, 2), K)
         return best_candidate(cands, q.view(S, N, R, K))
 
     def _step(self, net, opt, objective, adam: dict | None, name: str, step: bool = True):
-        """One step of ``opt`` on ``net``: ``objective(net) -> (losses, aux)`` with per-network
-        losses (``[S, N]`` or ``[S, L]``, their sum is minimised); returns ``aux`` (for logging:
-        callers detach it).
-
-        Eager (``adam`` None): autograd for ``net``'s weights alone, then ``opt.step()``.
-        Functional (``adam[name]``: the state tensors of ``opt``,
-        [`adam_state`][cptmarl.agents.functional_adam.adam_state]): ``torch.func`` gradients with
-        respect to detached copies of the weights, then
-        [`adam_step_`][cptmarl.agents.functional_adam.adam_step_] in place, so that
-        ``torch.compile`` sees one graph.
-        """
-        if not step:
-            with torch.no_grad():
-                return objective(net)[1]
-        if adam is None:
-            loss, aux = objective(net)
-            self._optimise(opt, net, loss)
-            return aux
-        params, exp_avgs, exp_avg_sqs, steps = adam[name]
-
-        def total(tensors):
-            loss, aux = objective(net.with_tensors(tensors))
-            return loss.sum(), aux
-
-        grads, aux = torch.func.grad(total, has_aux=True)([p.detach() for p in params])
-        if self.spec.grad_clip is not None:
-            groupwise_clip_(grads, self.spec.grad_clip)
-        group = opt.param_groups[0]
-        adam_step_(
-            params,
-            grads,
-            exp_avgs,
-            exp_avg_sqs,
-            steps,
-            lr=group["lr"],
-            betas=group["betas"],
-            eps=group["eps"],
-        )
-        return aux
+        """[`optimiser_step`][cptmarl.agents.optimiser_step.optimiser_step] on ``net`` with
+        ``adam[name]`` (functional) or ``opt`` (eager, ``adam`` None); returns ``aux``."""
+        tensors = None if adam is None else adam[name]
+        return optimiser_step(net, opt, objective, tensors, self.spec.grad_clip, step)
 
     def _saturation(self, pre: torch.Tensor) -> torch.Tensor:
         """Penalty ``mean relu(|pre| - preact_limit)^2`` per network, ``[S, -1]`` (0 when off).
@@ -505,20 +500,6 @@ class CPTMADDPG(ActorAveraging):
         if limit is None:
             return pre.new_zeros(self.S, pre.shape[0] // self.S)
         return (pre.abs() - limit).relu().square().mean((-2, -1)).view(self.S, -1)
-
-    def _optimise(self, opt: torch.optim.Optimizer, net: StackedMLP, loss: torch.Tensor) -> None:
-        """One step of ``opt`` on the sum of the per-network losses ``loss`` ``[S, N]``.
-
-        Gradients are taken for ``net``'s weights alone: other networks the loss passes
-        through (the critic in an actor loss) get none, and autograd skips their weight terms.
-        """
-        params = net.tensors()
-        grads = torch.autograd.grad(loss.sum(), params)
-        if self.spec.grad_clip is not None:
-            groupwise_clip_(grads, self.spec.grad_clip)
-        for p, g in zip(params, grads, strict=True):
-            p.grad = g
-        opt.step()
 
     def _track_targets(self) -> None:
         polyak_update(self.target_actor, self.actor, self.spec.tau)

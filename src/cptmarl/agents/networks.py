@@ -98,6 +98,44 @@ def stacked_mlp(
     return x
 
 
+def own_action_mlp(
+    weights: Sequence[torch.Tensor],
+    biases: Sequence[torch.Tensor],
+    base_input: torch.Tensor,
+    own_rows: torch.Tensor,
+    own_change: torch.Tensor,
+    repeats: int = 1,
+) -> torch.Tensor:
+    """[`stacked_mlp`][cptmarl.agents.networks.stacked_mlp] at ``base_input`` with a few input
+    entries per network changed: ``[G, B * repeats, out]``.
+
+    Args:
+        weights, biases: the networks' layers (``[G, in_k, out_k]``, ``[G, 1, out_k]``).
+        base_input: ``[G, B, in]`` the unchanged input (no gradient flows into it).
+        own_rows: ``[G, A]`` long, the input entries each network's change adds to.
+        own_change: ``[G, B * repeats, A]`` what is added there; row ``b * repeats + k`` changes
+            base row ``b``.
+        repeats: changes per base row (an action search's candidates).
+
+    The same function as ``stacked_mlp`` on the changed input (up to rounding), with the first
+    layer split as ``base_input @ W + own_change @ W[own_rows]``. Why: a MADDPG critic's input
+    is every agent's observation and action, ``O(N^2)`` wide, and its actor step changes only
+    the agent's own action. Backward to ``own_change`` then costs ``A x H`` per row instead of
+    the whole width, and ``repeats`` candidates share one product of the wide part.
+    """
+    weights, biases = list(weights), list(biases)  # a ParameterList slices into a new module
+    w1, b1 = weights[0], biases[0]
+    G, _, H = w1.shape
+    h = torch.baddbmm(b1, base_input, w1)
+    if repeats > 1:
+        h = h.repeat_interleave(repeats, dim=1)
+    w_own = w1.gather(1, own_rows.unsqueeze(-1).expand(G, own_rows.shape[1], H))  # [G, A, H]
+    h = h + torch.bmm(own_change, w_own)
+    if len(weights) == 1:
+        return h
+    return stacked_mlp(weights[1:], biases[1:], h.relu_())
+
+
 @dataclass(frozen=True)
 class MLPTensors:
     """A [`StackedMLP`][cptmarl.agents.networks.StackedMLP] evaluated on given tensors; same call
