@@ -102,9 +102,11 @@ PEERS_ROUNDS ?= 4
 # Spread's agents (and landmarks) for every system; several (PEERS_AGENTS="3 6 12 24") write
 # benchmarks/results/peers-scaling.md with one row of ratios per N
 PEERS_AGENTS ?= 3
+# cptmarl's critic_layout, one for every N or one per N (PEERS_LAYOUT="default shared_pooled")
+PEERS_LAYOUT ?= default
 bench-peers: $(STAMP)
 	$(BIN)/python benchmarks/peers.py --script $(PEERS) --rounds $(PEERS_ROUNDS) \
-	  --agents $(PEERS_AGENTS) $(if $(filter 0,$(COMPILE)),--no-compile)
+	  --agents $(PEERS_AGENTS) --layout $(PEERS_LAYOUT) $(if $(filter 0,$(COMPILE)),--no-compile)
 
 clean:
 	rm -rf $(VENV) $(LATEST) build dist site src/*.egg-info .pytest_cache .ruff_cache

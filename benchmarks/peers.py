@@ -2,6 +2,7 @@
 
     python benchmarks/peers.py                              # 3 agents (make bench-peers)
     python benchmarks/peers.py --agents 3 6 12 24 --out benchmarks/results/peers-scaling.md
+    python benchmarks/peers.py --agents 3 12 24 --layout default shared_pooled shared_pooled
 
 Runs the team's timing script (``../shared/peers/run.sh``: Simple Spread with N agents and N
 landmarks, 10 envs x 100 steps and 100 updates at batch 128 per iteration, every system at each
@@ -9,7 +10,9 @@ thread count in ``--threads``, ``--rounds`` interleaved rounds) once per N, and 
 with the ratios of each peer's best round to cptmarl's best: over every thread count, and with
 every system on one torch thread. ``cptmarl5`` is cptmarl with 5 seeds stacked (its time is for
 all 5), compared per seed-iteration with 5 runs of a peer. With several N the file starts with
-one row of ratios per N.
+one row of ratios per N. ``--layout`` sets cptmarl's ``critic_layout`` (one for every N, or one
+per N); the peers always run their own MADDPG critics (one per agent, on every agent's
+observation and action), so only ``default`` is the same work, and the table names the layout.
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 from harness import cpu_model, write_results  # noqa: E402
+
+from cptmarl.agents.critic_layout import CRITIC_LAYOUTS  # noqa: E402
 
 PEERS = ("torchrl", "benchmarl")
 ROW = re.compile(r"\| (cptmarl5?|torchrl|benchmarl)_t(\d+)_r\d+ \| [\d.]+ \| [\d.]+ \| ([\d.]+) \|")
@@ -71,18 +76,20 @@ def table_rows(text: str) -> str:
     return "\n".join(line for line in text.splitlines() if line.startswith("|"))
 
 
-def run_peers(args, n_agents: int) -> str:
-    """run.sh's table for ``n_agents``."""
+def run_peers(args, n_agents: int, layout: str) -> str:
+    """run.sh's table for ``n_agents``, cptmarl with ``critic_layout: layout``."""
     folder = Path(
         os.environ.get("PEERS_DIR") or Path(os.environ.get("TMPDIR", "/tmp")) / "cptmarl-peers"
     )
     shutil.rmtree(folder / "runs", ignore_errors=True)  # run.sh summarises every run it finds
-    cpt_py = ROOT / "benchmarks" / "cptmarl_compiled.sh" if args.compile else Path(sys.executable)
+    extra = (["--compile"] if args.compile else []) + ["--set", f"critic_layout={layout}"]
     env = {
         **os.environ,
         "THREADS": " ".join(map(str, args.threads)),
         "N_AGENTS": str(n_agents),
-        "CPT_PY": str(cpt_py),
+        "CPT_PY": str(ROOT / "benchmarks" / "cptmarl_for_peers.sh"),
+        "CPT_REAL_PY": sys.executable,
+        "CPTMARL_PEERS_ARGS": " ".join(extra),
     }
     if args.buffer is not None:
         env["BUFFER"] = str(args.buffer)
@@ -106,18 +113,31 @@ def main() -> None:
     ap.add_argument("--buffer", type=int, default=None, help="cptmarl's replay capacity")
     ap.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True)
     ap.add_argument(
+        "--layout",
+        nargs="+",
+        default=["default"],
+        choices=CRITIC_LAYOUTS,
+        help="cptmarl's critic_layout: one for every N, or one per --agents entry",
+    )
+    ap.add_argument(
         "--out", type=Path, default=None, help="default: results/peers[-eager|-scaling].md"
     )
     ap.add_argument("--from-table", type=Path, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.from_table is None and not args.script.is_file():
         sys.exit(f"no peers script at {args.script} (--script PATH)")
+    if len(args.layout) not in (1, len(args.agents)):
+        sys.exit(f"--layout: {len(args.layout)} names for {len(args.agents)} agent counts")
+    names = args.layout if len(args.layout) > 1 else args.layout * len(args.agents)
+    layouts = dict(zip(args.agents, names, strict=True))
     name = "peers-scaling" if args.agents != [3] else "peers" if args.compile else "peers-eager"
     out = args.out or HERE / "results" / f"{name}.md"
     tables = {}
     for n in args.agents:
         tables[n] = (
-            table_rows(args.from_table.read_text()) if args.from_table else run_peers(args, n)
+            table_rows(args.from_table.read_text())
+            if args.from_table
+            else run_peers(args, n, layouts[n])
         )
         print(f"{n} agents:\n{tables[n]}", flush=True)
     how = "with --compile" if args.compile else "with eager updates"
@@ -135,9 +155,10 @@ def main() -> None:
     if len(tables) > 1:
         lines += [
             "",
-            "| agents | cptmarl s/iter | torchrl | benchmarl | per iteration (torchrl / "
-            "benchmarl) | per seed-iteration, 5 stacked (torchrl / benchmarl) |",
-            "| --- | --- | --- | --- | --- | --- |",
+            "| agents | cptmarl critic_layout | cptmarl s/iter | torchrl | benchmarl "
+            "| per iteration (torchrl / benchmarl) "
+            "| per seed-iteration, 5 stacked (torchrl / benchmarl) |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
         ]
         for n, table in tables.items():
             best, r = best_totals(table), ratios(best_totals(table))
@@ -148,11 +169,12 @@ def main() -> None:
                 )
 
             lines.append(
-                f"| {n} | {best['cptmarl']:.3f} | {best.get('torchrl', float('nan')):.3f} | "
-                f"{best.get('benchmarl', float('nan')):.3f} | {pair('')} | {pair(' x5')} |"
+                f"| {n} | `{layouts[n]}` | {best['cptmarl']:.3f} "
+                f"| {best.get('torchrl', float('nan')):.3f} "
+                f"| {best.get('benchmarl', float('nan')):.3f} | {pair('')} | {pair(' x5')} |"
             )
     for n, table in tables.items():
-        lines += ["", f"## {n} agents", "", table, ""]
+        lines += ["", f"## {n} agents, cptmarl with `critic_layout: {layouts[n]}`", "", table, ""]
         lines += ratio_lines(best_totals(table))
         if 1 in args.threads and len(args.threads) > 1:
             lines += ratio_lines(best_totals(table, threads=1), prefix="one thread: ")

@@ -217,11 +217,25 @@ def test_peers_writes_a_results_file_from_a_table(tmp_path):
     table, out = tmp_path / "table.txt", tmp_path / "peers.md"
     table.write_text(PEERS_TABLE)
     cmd = [sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--from-table", str(table)]
-    done = subprocess.run([*cmd, "--agents", "3", "12", "--out", str(out)], capture_output=True)
+    args = ["--agents", "3", "12", "--layout", "default", "shared_pooled", "--out", str(out)]
+    done = subprocess.run([*cmd, *args], capture_output=True)
     assert done.returncode == 0, done.stderr
     text = out.read_text()
-    assert "| 12 | 0.400 | 2.200 | 1.800 | 5.50x / 4.50x | 5.50x / 4.50x |" in text
+    assert (
+        "| 12 | `shared_pooled` | 0.400 | 2.200 | 1.800 | 5.50x / 4.50x | 5.50x / 4.50x |" in text
+    )
+    assert "## 3 agents, cptmarl with `critic_layout: default`" in text
     assert "- one thread: benchmarl / cptmarl per iteration: **4.00x**" in text
+    wrong = subprocess.run([*cmd, *args[:3], "--layout", "a", "b", "c"], capture_output=True)
+    assert wrong.returncode != 0 and b"--layout" in wrong.stderr
+
+
+def test_peers_wrapper_runs_the_train_command_with_the_benchmarks_options(tmp_path):
+    """run.sh calls ``$CPT_PY -m cptmarl.cli train ...``; the wrapper appends peers.py's options."""
+    env = {**os.environ, "CPT_REAL_PY": "echo", "CPTMARL_PEERS_ARGS": "--compile --set a=b"}
+    wrapper = ROOT / "benchmarks" / "cptmarl_for_peers.sh"
+    done = subprocess.run([str(wrapper), "-m", "x", "--out", "d"], env=env, capture_output=True)
+    assert done.stdout.decode().split() == ["-m", "x", "--out", "d", "--compile", "--set", "a=b"]
 
 
 def test_scaling_replay_part_times_every_agent_count(tmp_path):
