@@ -635,3 +635,20 @@ def test_resume_needs_an_earlier_reproduction(tmp_path):
     with pytest.raises(UserError, match="holds no reproduction to continue"):
         rp.reproduce(tmp_path / "new", profile="tiny", resume=True, log=lambda m: None)
     assert not (tmp_path / "new").exists()
+
+
+def test_agent_params_keep_a_two_parameter_weightings_elevations():
+    """A fitted population's types use llo weighting; the theory checks must judge them with
+    their elevations, not the default 1 (agents.json records both)."""
+    import types
+
+    from cptmarl.agents.risk import AgentRisk
+    from cptmarl.cpt import CPTParams
+    from cptmarl.reproduction import theory_checks as tc
+    from cptmarl.training.agent_profiles import describe
+
+    p = CPTParams(0.95, 1.13, 2.25, 0.43, 0.45, weighting="llo", elevation_gain=1.07)
+    p = p.replace(elevation_loss=0.86)
+    [record] = describe([AgentRisk(p)], ["player_0"], [2], [1])
+    run = types.SimpleNamespace(agents=[json.loads(json.dumps(record))])
+    assert tc.agent_params(run, "player_0") == p

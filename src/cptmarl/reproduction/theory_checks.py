@@ -73,6 +73,7 @@ def agent_params(run: RunData, agent: str):
     if not p:
         return None
     keys = ("alpha", "beta", "lam", "gamma", "delta", "weighting", "ref", "pwl_gain", "pwl_loss")
+    keys += ("elevation_gain", "elevation_loss")  # llo and prelec2 (a fitted population's types)
     return CPTParams(**{k: p[k] for k in keys if p.get(k) is not None})
 
 
