@@ -346,3 +346,25 @@ def test_verify_casino_run_by_exact_from_checkpoint_and_from_its_table(tmp_path)
     assert [r["epsilon"] for r in again["rows"]] == pytest.approx(eps, abs=1e-5)
     with pytest.raises(UserError, match="learned method needs the actors"):
         verify_run(kept, method="learned")
+
+
+@pytest.mark.parametrize(
+    "judge",
+    [
+        TK92,
+        CPTParams(0.95, 1.13, 2.25, 0.43, 0.45, weighting="llo", elevation_gain=1.07),
+        CPTParams(0.9, 0.9, 2.0, 0.7, 0.8, weighting="prelec2", elevation_loss=0.8),
+        CPTParams.risk_neutral(),
+    ],
+)
+def test_learned_best_responses_train_with_the_judges_own_profile(judge):
+    """The best responder's config entry gives back the judge, elevations included (a fitted
+    population's llo types are judged by their own weighting)."""
+    from cptmarl.training.agent_profiles import parse_agent
+    from cptmarl.verify.learned import _profile_entry
+
+    risk = parse_agent(_profile_entry(judge), "agents[0]")
+    if judge.weighting == "identity":
+        assert risk.params is None  # judged by the mean
+    else:
+        assert risk.params == judge

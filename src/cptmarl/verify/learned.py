@@ -28,6 +28,7 @@ from typing import Any, NamedTuple
 import torch
 
 from cptmarl.cpt import CPTParams, cpt_estimate, inverse_utility
+from cptmarl.cpt.params import TWO_PARAMETER
 from cptmarl.envs.base import endowment
 from cptmarl.verify.grid import is_mean_judge
 
@@ -58,6 +59,8 @@ def _profile_entry(params: CPTParams) -> Any:
     entry = {k: getattr(params, k) for k in keys}
     if params.weighting == "pwl":
         entry.update(pwl_gain=list(params.pwl_gain), pwl_loss=list(params.pwl_loss))
+    if params.weighting in TWO_PARAMETER:
+        entry.update(elevation_gain=params.elevation_gain, elevation_loss=params.elevation_loss)
     return {k: float(v) if isinstance(v, int | float) else v for k, v in entry.items()}
 
 
