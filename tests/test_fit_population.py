@@ -302,3 +302,45 @@ def test_population_profile_draws_types_by_share_and_records_them(tmp_path):
     path.write_text(json.dumps(record))
     with pytest.raises(UserError, match="has no 'types'"):
         parse_agents({"population": str(path)}, names[:1])
+
+
+def test_population_casino_config_trains_and_the_example_reads_each_type(tmp_path, monkeypatch):
+    """docs/fit/population-casino.yaml (one player per fitted type, T6's rules), shortened:
+    trains, evaluates, and examples/population_casino.py sets each type's exposure against its
+    own sophisticated policy."""
+    import subprocess
+    import sys
+
+    from cptmarl.reproduction.stats import load_run
+    from cptmarl.reproduction.theory_checks import casino_policy_curve
+
+    root = Path(__file__).resolve().parents[1]
+    fit = tmp_path / "runs" / "fit-mix-all"
+    fit.mkdir(parents=True)
+    types = [
+        {"share": 0.6, "params": INVERSE_S.to_dict()},
+        {"share": 0.3, "params": EU_TYPE.to_dict()},
+        {"share": 0.1, "params": INVERSE_S.replace(elevation_gain=0.5).to_dict()},
+    ]
+    record = {"format": "cptmarl-fit-params", "version": 1, "params": INVERSE_S.to_dict()}
+    (fit / "params.json").write_text(json.dumps({**record, "types": types}))
+    monkeypatch.chdir(tmp_path)
+    config = str(root / "docs" / "fit" / "population-casino.yaml")
+    short = ["--iterations", "2", "--seeds", "0", "--set", "compile=false", "--quiet"]
+    assert main(["train", "--config", config, "--out", "run", *short]) == 0
+    assert main(["evaluate", "run"]) == 0
+    run = load_run(tmp_path / "run")
+    assert [a["population"]["type"] for a in run.agents] == [1, 2, 3]
+    gains = run.policy["gain"]
+    # each player is judged by its own type: the third type's policy is not the first's
+    assert not (
+        casino_policy_curve(run, "player_0", gains) == casino_policy_curve(run, "player_2", gains)
+    ).all()
+    done = subprocess.run(
+        [sys.executable, str(root / "examples" / "population_casino.py"), "run"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("after losses: learned") == 3 and "type 3 (share 0.10)" in done.stdout
+    assert (tmp_path / "run" / "population_casino.png").is_file()
