@@ -35,6 +35,11 @@ from harness import cpu_model, write_results  # noqa: E402
 from cptmarl.agents.critic_layout import CRITIC_LAYOUTS  # noqa: E402
 
 PEERS = ("torchrl", "benchmarl")
+LAYOUT_CAVEAT = (
+    "Where cptmarl's critic_layout is not `default`, the work differs: the peers train one "
+    "critic per agent on every agent's observation and action (the paper's MADDPG critic), "
+    'cptmarl the layout named (docs/learner.md, "Critic layouts"). `default` is the same work.'
+)
 ROW = re.compile(r"\| (cptmarl5?|torchrl|benchmarl)_t(\d+)_r\d+ \| [\d.]+ \| [\d.]+ \| ([\d.]+) \|")
 
 
@@ -152,6 +157,8 @@ def main() -> None:
         "Seconds per iteration (median of iterations 3 onwards of each round); each ratio is a "
         "peer's best round over cptmarl's best.",
     ]
+    if set(layouts.values()) != {"default"}:
+        lines += ["", LAYOUT_CAVEAT]
     if len(tables) > 1:
         lines += [
             "",

@@ -225,6 +225,7 @@ def test_peers_writes_a_results_file_from_a_table(tmp_path):
         "| 12 | `shared_pooled` | 0.400 | 2.200 | 1.800 | 5.50x / 4.50x | 5.50x / 4.50x |" in text
     )
     assert "## 3 agents, cptmarl with `critic_layout: default`" in text
+    assert "the work differs" in text  # a layout other than the peers' is named as such
     assert "- one thread: benchmarl / cptmarl per iteration: **4.00x**" in text
     wrong = subprocess.run([*cmd, *args[:3], "--layout", "a", "b", "c"], capture_output=True)
     assert wrong.returncode != 0 and b"--layout" in wrong.stderr
