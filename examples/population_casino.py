@@ -25,26 +25,13 @@ and exact.
 from __future__ import annotations
 
 import argparse
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from cptmarl.reproduction import theory_checks
 from cptmarl.reproduction.stats import load_run
-
-
-def _epsilon_ce(run_dir: Path) -> dict[str, list[float]]:
-    """Each agent's per-seed ε_CE of ``cptmarl verify`` (exact rows), if it has been run."""
-    path = run_dir / "verify" / "epsilon.csv"
-    if not path.is_file():
-        return {}
-    out: dict[str, list[float]] = {}
-    with path.open(newline="") as fh:
-        for row in csv.DictReader(fh):
-            if row["method"] == "exact":
-                out.setdefault(row["agent"], []).append(float(row["epsilon_ce"]))
-    return out
+from cptmarl.verify import read_epsilon
 
 
 def _span(x: np.ndarray) -> str:
@@ -61,7 +48,7 @@ def main() -> None:
         raise SystemExit(f"{args.run} has no eval/policy.csv: run `cptmarl evaluate {args.run}`")
     gains = run.policy["gain"]
     below, above = gains < 0, gains > 0
-    epsilon = _epsilon_ce(args.run)
+    epsilon = read_epsilon(args.run, method="exact")
     print(
         "mean exposure θ after losses (gain < 0) / after gains (gain > 0), every round; "
         "learned: mean over seeds (min–max)"
@@ -86,7 +73,8 @@ def main() -> None:
         )
         print(f"    mean |θ − θ*| per seed: {', '.join(f'{d:.3f}' for d in distance)}")
         if name in epsilon:
-            print(f"    exact ε_CE per seed: {', '.join(f'{e:.3f}' for e in epsilon[name])}")
+            eps = ", ".join(f"{r['epsilon_ce']:.3f}" for r in epsilon[name])
+            print(f"    exact ε_CE per seed: {eps}")
         curves[label] = (theta, exact)
     import matplotlib
 

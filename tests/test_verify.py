@@ -14,7 +14,7 @@ from cptmarl.cpt import CPTParams
 from cptmarl.envs import make_env
 from cptmarl.envs.auction import bid_to_action
 from cptmarl.errors import UserError
-from cptmarl.verify import exact_auction_epsilon, grid_epsilon
+from cptmarl.verify import exact_auction_epsilon, grid_epsilon, read_epsilon
 from cptmarl.verify.run import EPSILON_COLUMNS, parse_judge, verify_run
 
 TK92 = CPTParams.tk92()
@@ -140,6 +140,12 @@ def test_verify_run_writes_epsilon_table(tiny_auction_run):
         # an untrained bidder is far from its best response, and both methods see it
         assert float(exact["epsilon_ce"]) > 1.0
         assert float(grid["epsilon_ce"]) == pytest.approx(float(exact["epsilon_ce"]), rel=0.25)
+    # read back for scripts: per agent, one row per seed, numbers as numbers
+    table = read_epsilon(tiny_auction_run, method="exact")
+    assert list(table) == ["bidder_0"] and [r["seed"] for r in table["bidder_0"]] == [0, 1]
+    wanted = [float(r["epsilon_ce"]) for r in rows if r["method"] == "exact"]
+    assert [r["epsilon_ce"] for r in table["bidder_0"]] == wanted
+    assert table["bidder_0"][0]["method"] == "exact" and read_epsilon(out) == {}
     assert (out / "report.md").read_text().startswith("# cptmarl verify")
     assert (out / "epsilon.png").stat().st_size > 1000
     assert (out / "by_observation.csv").is_file()

@@ -9,7 +9,9 @@
 - [`exact_casino_epsilon`][cptmarl.verify.exact_casino.exact_casino_epsilon]: the casino, each
   self's one-step deviation gain with the later selves on the policy;
 - [`learned_epsilon`][cptmarl.verify.learned.learned_epsilon]: best responses trained against
-  the frozen other agents (any env; a lower bound).
+  the frozen other agents (any env; a lower bound);
+- [`read_epsilon`][cptmarl.verify.report.read_epsilon]: a verified run's ``epsilon.csv`` back,
+  per agent.
 
 docs/verify.md explains what ε means for CPT agents and how each method estimates it.
 """
@@ -17,6 +19,7 @@ docs/verify.md explains what ε means for CPT agents and how each method estimat
 from cptmarl.verify.exact import ExactEpsilon, exact_auction_epsilon
 from cptmarl.verify.exact_casino import exact_casino_epsilon
 from cptmarl.verify.grid import GridEpsilon, grid_epsilon
+from cptmarl.verify.report import read_epsilon
 from cptmarl.verify.run import METHODS, verify_reproduction, verify_run
 
 __all__ = [
@@ -26,6 +29,7 @@ __all__ = [
     "exact_auction_epsilon",
     "exact_casino_epsilon",
     "grid_epsilon",
+    "read_epsilon",
     "verify_reproduction",
     "verify_run",
 ]

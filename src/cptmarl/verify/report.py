@@ -1,7 +1,10 @@
-"""``verify/report.md`` and ``verify/epsilon.png``: the ε table and its curves, for people."""
+"""``verify/report.md`` and ``verify/epsilon.png``: the ε table and its curves, for people;
+``read_epsilon``: the table back, for scripts."""
 
 from __future__ import annotations
 
+import contextlib
+import csv
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -15,6 +18,27 @@ _METHOD_NOTES = {
     "learned": "a best response trained against the frozen other agents (distributional "
     "variant); a lower bound on ε, CI by a bootstrap over held-out episodes",
 }
+
+
+def read_epsilon(run_dir: Path, method: str | None = None) -> dict[str, list[dict[str, Any]]]:
+    """``run_dir/verify/epsilon.csv`` as ``{agent: [row per seed]}`` (only ``method``'s rows
+    if given), numbers as floats and ``seed`` as int; ``{}`` when the run has not been verified.
+    """
+    path = Path(run_dir) / "verify" / "epsilon.csv"
+    if not path.is_file():
+        return {}
+    out: dict[str, list[dict[str, Any]]] = defaultdict(list)
+    with path.open(newline="", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            if method is not None and row["method"] != method:
+                continue
+            record: dict[str, Any] = dict(row)
+            for key, value in row.items():
+                with contextlib.suppress(TypeError, ValueError):  # text columns stay text
+                    record[key] = float(value)
+            record["seed"] = int(record["seed"])
+            out[row["agent"]].append(record)
+    return dict(out)
 
 
 def _fmt(x: Any, digits: int = 3) -> str:
