@@ -275,6 +275,40 @@ def test_single_type_fit_reproduces_the_authors_estimates_zurich_2006():
     assert math.isfinite(result.metrics["log_likelihood"])
 
 
+#: The authors' three-type mixtures on the pooled experiments (their supplement,
+#: ``supplementary.pdf``, Tables 3 and 4, kept in armoutihansen/EETML at e2982ed): per type
+#: (share, alpha, beta, gamma+, gamma-, delta+, delta-), bootstrap sds 0.01-0.3.
+PUBLISHED_MIXTURES = {
+    "female==0": [  # men: CPT-II, CPT-I, EUT
+        (0.485, 0.988, 1.066, 0.505, 0.543, 0.993, 0.956),
+        (0.333, 0.925, 1.280, 0.260, 0.285, 0.896, 0.963),
+        (0.182, 0.981, 1.018, 0.963, 0.970, 0.908, 1.078),
+    ],
+    "female==1": [  # women: CPT-II, CPT-I, EUT
+        (0.391, 0.914, 1.296, 0.281, 0.312, 0.686, 1.264),
+        (0.369, 0.967, 1.186, 0.317, 0.327, 1.153, 0.748),
+        (0.240, 0.936, 1.159, 0.780, 0.714, 0.925, 0.960),
+    ],
+}
+
+
+@pytest.mark.slow
+@needs_bruhin
+@pytest.mark.parametrize("where", list(PUBLISHED_MIXTURES))
+def test_three_type_mixture_reproduces_the_authors_tables(where):
+    """EM from 10 random starts finds the authors' three types of men and of women: every
+    share and parameter within 0.005 of their Tables 3-4 (their bootstrap sds are 0.014-0.3).
+    About 12 s each on one core."""
+    from cptmarl.fit.bruhin import read_bruhin2010
+
+    data = select_where(read_bruhin2010(BRUHIN), where)
+    result = fit_mixture(data, SPEC, 3, restarts=10)
+    for c, (share, *values) in enumerate(PUBLISHED_MIXTURES[where]):
+        assert float(result.shares[c]) == pytest.approx(share, abs=0.005), (where, c)
+        for name, value in zip(NAMES, values, strict=True):
+            assert result.types[c][name] == pytest.approx(value, abs=0.005), (where, c, name)
+
+
 def test_population_profile_draws_types_by_share_and_records_them(tmp_path):
     """``{population: params.json}`` gives each agent a type drawn by the shares (the same on a
     rerun, each agent its own draw), ``type: k`` picks one, and agents.json records it."""
