@@ -1,5 +1,5 @@
-"""Players of each fitted type of people in the casino (docs/fit.md): how much each type bets
-below and above break-even, learned and exact.
+"""Players drawn from fitted types of people in the casino (docs/fit.md): how much each type
+bets below and above break-even, learned and exact.
 
 After::
 
@@ -13,13 +13,13 @@ run::
 
     python examples/population_casino.py runs/pop-casino
 
-For each player (one type each) it prints the mean exposure θ of its noise-free policy over the
+For each type drawn it prints the mean exposure θ of its players' noise-free policies over the
 states of ``eval/policy.csv`` with gain so far below 0 ("after losses") and above 0 ("after
-gains"), every round, next to the same means of the sophisticated policy of the player's own
+gains"), every round, next to the same means of the sophisticated policy of the type's
 parameters (``cptmarl.theory.casino_sophisticated_policy``); T6's statistic, the mean
-|θ − θ*| over the grid, per seed; and, when ``verify/epsilon.csv`` is there, each seed's exact
-deviation gain ε_CE. The figure shows θ against the gain in each round, learned (every seed)
-and exact.
+|θ − θ*| over the grid, per player and seed; and, when ``verify/epsilon.csv`` is there, the
+exact deviation gains ε_CE. The figure shows θ against the gain in each round, learned (every
+player and seed) and exact.
 """
 
 from __future__ import annotations
@@ -51,18 +51,22 @@ def main() -> None:
     epsilon = read_epsilon(args.run, method="exact")
     print(
         "mean exposure θ after losses (gain < 0) / after gains (gain > 0), every round; "
-        "learned: mean over seeds (min–max)"
+        "learned: mean over the type's players and seeds (min–max over them)"
     )
+    members: dict[object, list[dict]] = {}
+    for record in run.agents:  # players of one type share its parameters, so its exact policy
+        members.setdefault(record.get("population", {}).get("type", record["name"]), []).append(
+            record
+        )
     curves = {}
-    for record in run.agents:
-        name = record["name"]
-        theta = run.policy[name]  # [seeds, rounds, gains]
-        exact = theory_checks.casino_policy_curve(run, name, gains)  # [rounds, gains]
-        kind = record.get("population", {}).get("type", "-")
-        share = record.get("population", {}).get("share")
+    for kind, records in sorted(members.items(), key=lambda item: str(item[0])):
+        names = [r["name"] for r in records]
+        theta = np.concatenate([run.policy[n] for n in names])  # [players * seeds, rounds, gains]
+        exact = theory_checks.casino_policy_curve(run, names[0], gains)  # [rounds, gains]
+        share = records[0].get("population", {}).get("share")
         label = f"type {kind}" + (f" (share {share:.2f})" if share is not None else "")
         distance = np.abs(theta - exact[None]).mean(axis=(1, 2))
-        print(f"  {name}, {label}:")
+        print(f"  {label}: {', '.join(names)}")
         print(
             f"    after losses: learned {_span(theta[:, :, below].mean(axis=(1, 2)))}, "
             f"exact {exact[:, below].mean():.3f}"
@@ -71,10 +75,10 @@ def main() -> None:
             f"    after gains:  learned {_span(theta[:, :, above].mean(axis=(1, 2)))}, "
             f"exact {exact[:, above].mean():.3f}"
         )
-        print(f"    mean |θ − θ*| per seed: {', '.join(f'{d:.3f}' for d in distance)}")
-        if name in epsilon:
-            eps = ", ".join(f"{r['epsilon_ce']:.3f}" for r in epsilon[name])
-            print(f"    exact ε_CE per seed: {eps}")
+        print(f"    mean |θ − θ*| per player and seed: {_span(distance)}")
+        eps = np.array([r["epsilon_ce"] for n in names for r in epsilon.get(n, [])])
+        if eps.size:
+            print(f"    exact ε_CE per player and seed: {_span(eps)}")
         curves[label] = (theta, exact)
     import matplotlib
 
@@ -100,7 +104,10 @@ def main() -> None:
             if i == len(curves) - 1:
                 ax.set_xlabel("gain so far", fontsize=7)
             ax.tick_params(labelsize=6)
-    fig.suptitle("learned exposure (each seed, blue) and the sophisticated policy (dashed)", size=8)
+    fig.suptitle(
+        "learned exposure (each player and seed, blue) and the sophisticated policy (dashed)",
+        size=8,
+    )
     fig.tight_layout()
     out = args.out or args.run / "population_casino.png"
     fig.savefig(out, dpi=110)

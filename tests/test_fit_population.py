@@ -339,9 +339,9 @@ def test_population_profile_draws_types_by_share_and_records_them(tmp_path):
 
 
 def test_population_casino_config_trains_and_the_example_reads_each_type(tmp_path, monkeypatch):
-    """docs/fit/population-casino.yaml (one player per fitted type, T6's rules), shortened:
-    trains, evaluates, and examples/population_casino.py sets each type's exposure against its
-    own sophisticated policy."""
+    """docs/fit/population-casino.yaml (six players drawn from the fitted types, T6's rules),
+    shortened: trains, evaluates, and examples/population_casino.py sets each drawn type's
+    exposure against the sophisticated policy of its own parameters."""
     import subprocess
     import sys
 
@@ -352,9 +352,9 @@ def test_population_casino_config_trains_and_the_example_reads_each_type(tmp_pat
     fit = tmp_path / "runs" / "fit-mix-all"
     fit.mkdir(parents=True)
     types = [
-        {"share": 0.6, "params": INVERSE_S.to_dict()},
+        {"share": 0.5, "params": INVERSE_S.to_dict()},
         {"share": 0.3, "params": EU_TYPE.to_dict()},
-        {"share": 0.1, "params": INVERSE_S.replace(elevation_gain=0.5).to_dict()},
+        {"share": 0.2, "params": INVERSE_S.replace(elevation_gain=0.5).to_dict()},
     ]
     record = {"format": "cptmarl-fit-params", "version": 1, "params": INVERSE_S.to_dict()}
     (fit / "params.json").write_text(json.dumps({**record, "types": types}))
@@ -364,17 +364,17 @@ def test_population_casino_config_trains_and_the_example_reads_each_type(tmp_pat
     assert main(["train", "--config", config, "--out", "run", *short]) == 0
     assert main(["evaluate", "run"]) == 0
     run = load_run(tmp_path / "run")
-    assert [a["population"]["type"] for a in run.agents] == [1, 2, 3]
+    drawn = [a["population"]["type"] for a in run.agents]
+    assert len(drawn) == 6 and set(drawn) == {1, 2, 3}  # this draw holds every type
     gains = run.policy["gain"]
-    # each player is judged by its own type: the third type's policy is not the first's
-    assert not (
-        casino_policy_curve(run, "player_0", gains) == casino_policy_curve(run, "player_2", gains)
-    ).all()
+    # each player is judged by its own type: type 3's policy is not type 1's
+    first, third = (f"player_{drawn.index(k)}" for k in (1, 3))
+    assert (casino_policy_curve(run, first, gains) != casino_policy_curve(run, third, gains)).any()
     done = subprocess.run(
         [sys.executable, str(root / "examples" / "population_casino.py"), "run"],
         capture_output=True,
         text=True,
     )
     assert done.returncode == 0, done.stderr
-    assert done.stdout.count("after losses: learned") == 3 and "type 3 (share 0.10)" in done.stdout
+    assert done.stdout.count("after losses: learned") == 3 and "type 3 (share 0.20)" in done.stdout
     assert (tmp_path / "run" / "population_casino.png").is_file()
