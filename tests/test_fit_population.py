@@ -362,7 +362,8 @@ def test_population_casino_config_trains_and_the_example_reads_each_type(tmp_pat
     config = str(root / "docs" / "fit" / "population-casino.yaml")
     short = ["--iterations", "2", "--seeds", "0", "--set", "compile=false", "--quiet"]
     assert main(["train", "--config", config, "--out", "run", *short]) == 0
-    assert main(["evaluate", "run"]) == 0
+    monkeypatch.chdir(fit)  # the run still finds its population from elsewhere
+    assert main(["evaluate", str(tmp_path / "run")]) == 0
     run = load_run(tmp_path / "run")
     drawn = [a["population"]["type"] for a in run.agents]
     assert len(drawn) == 6 and set(drawn) == {1, 2, 3}  # this draw holds every type
@@ -371,7 +372,7 @@ def test_population_casino_config_trains_and_the_example_reads_each_type(tmp_pat
     first, third = (f"player_{drawn.index(k)}" for k in (1, 3))
     assert (casino_policy_curve(run, first, gains) != casino_policy_curve(run, third, gains)).any()
     done = subprocess.run(
-        [sys.executable, str(root / "examples" / "population_casino.py"), "run"],
+        [sys.executable, str(root / "examples" / "population_casino.py"), str(tmp_path / "run")],
         capture_output=True,
         text=True,
     )

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -249,6 +250,8 @@ def build_config(data: Mapping[str, Any]) -> TrainConfig:
         )
         adaptive = {k: _integral(v) if k in _ADAPTIVE_INT_KEYS else v for k, v in adaptive.items()}
         kwargs["adaptive"] = AdaptiveConfig(**adaptive)
+    if "agents" in kwargs:
+        kwargs["agents"] = _absolute_files(kwargs["agents"])
     if "hidden" in kwargs:
         kwargs["hidden"] = _int_tuple(kwargs["hidden"], "hidden")
     if "seeds" in kwargs:
@@ -262,6 +265,29 @@ def build_config(data: Mapping[str, Any]) -> TrainConfig:
     config = TrainConfig(**kwargs)
     validate(config)
     return config
+
+
+#: Agent profile keys that name a file or a run: ``{fit: ...}``, ``{population: ...}``,
+#: ``{policy: {checkpoint: ...}}``.
+_FILE_KEYS = ("fit", "population", "checkpoint")
+
+
+def _absolute_files(agents: Any) -> Any:
+    """``agents`` with the relative paths its profiles name made absolute (against the current
+    directory, where they are read), so that a run's config.yaml still finds them when
+    ``cptmarl evaluate``, ``verify`` or ``--resume`` runs from elsewhere."""
+    if isinstance(agents, list | tuple):
+        return [_absolute_files(a) for a in agents]
+    if not isinstance(agents, Mapping):
+        return agents
+    out = {}
+    for key, value in agents.items():
+        if key in _FILE_KEYS and isinstance(value, str) and value.strip():
+            value = os.path.abspath(value)
+        elif key == "policy" and isinstance(value, Mapping):
+            value = _absolute_files(value)
+        out[key] = value
+    return out
 
 
 def _int_tuple(value: Any, name: str) -> tuple[int, ...]:
