@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -220,6 +221,21 @@ def test_learned_best_response_pipeline(tiny_auction_run, tmp_path):
         assert r["method"] == "learned" and r["n_samples"] == 1000
         assert r["ci_low"] <= r["epsilon"] <= r["ci_high"]
         assert r["ci_low"] <= e["epsilon"] + 0.5
+
+
+def test_learned_best_responses_on_ray_match_the_local_ones(tiny_auction_run, tmp_path):
+    """``--backend ray``: each agent's best responses as a Ray Tune trial give the same ε as
+    training them here (same seeds, same threads), and Tune's files do not stay in the run."""
+    pytest.importorskip("ray")
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
+    options = dict(method="learned", learned_iterations=1, learned_seeds=1, threads=1)
+    here = verify_run(tiny_auction_run, out=tmp_path / "here", **options)
+    on_ray = verify_run(tiny_auction_run, out=tmp_path / "ray", backend="ray", **options)
+    for a, b in zip(here["rows"], on_ray["rows"], strict=True):
+        assert (a["seed"], a["agent"], a["epsilon"]) == (b["seed"], b["agent"], b["epsilon"])
+    assert not list(tmp_path.glob(".ray*")) and not list(tiny_auction_run.glob(".verify*"))
+    with pytest.raises(UserError, match="--address needs --backend ray"):
+        verify_run(tiny_auction_run, out=tmp_path / "x", address="10.0.0.1:6379", **options)
 
 
 def test_cli_verify_one_line_errors(tiny_auction_run, capsys):

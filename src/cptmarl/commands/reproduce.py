@@ -75,7 +75,6 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cptmarl.errors import UserError
     from cptmarl.reproduction.plan import paper_verdicts
     from cptmarl.reproduction.reproduce import (
         PAPER_REPORT,
@@ -83,24 +82,10 @@ def run(args: argparse.Namespace) -> int:
         reproduce,
         verdict_counts,
     )
+    from cptmarl.sweeps.ray_backend import executor_for
 
-    executor = None
-    if args.address is not None and args.backend != "ray":
-        raise UserError("--address needs --backend ray")
-    if args.backend == "ray":
-        import functools
-
-        from cptmarl.sweeps.ray_backend import check_address, import_ray, run_calls
-
-        import_ray()
-        if args.address is not None:
-            check_address(args.address)
-        executor = functools.partial(
-            run_calls,
-            storage=args.out / "ray",
-            address=args.address,
-            max_concurrent=args.jobs,  # None: as many as the CPUs allow
-        )
+    # with Ray, --jobs caps the trials at once (None: as many as the CPUs allow)
+    executor = executor_for(args.backend, args.address, args.out / "ray", args.jobs)
     result = reproduce(
         args.out,
         profile=args.profile,

@@ -70,6 +70,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--threads", type=whole_number, default=None, help="torch CPU threads (default: the run's)"
     )
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="learned: train each agent's best responses one after another (local) or each as "
+        "a Ray Tune trial (ray; needs the extra cptmarl[ray])",
+    )
+    p.add_argument(
+        "--address", default=None, help="with --backend ray: join this Ray cluster (HOST:PORT)"
+    )
     p.set_defaults(handler=run)
 
 
@@ -86,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
         "learned_iterations": args.iterations,
         "learned_seeds": args.br_seeds,
         "threads": args.threads,
+        "backend": args.backend,
+        "address": args.address,
     }
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
     if (
@@ -96,20 +108,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{len(result['rows'])} rows, {len(result['skipped'])} runs not verified")
         print(f"written to {result['out']}")
         return 0
-    summary = verify_run(
-        args.run_dir,
-        agents=args.agents,
-        judge=args.judge,
-        method=args.method,
-        out=args.out,
-        samples=args.samples,
-        n_obs=args.n_obs,
-        n_actions=args.n_actions,
-        learned_iterations=args.iterations,
-        learned_seeds=args.br_seeds,
-        threads=args.threads,
-        log=lambda msg: print(msg, file=sys.stderr),
-    )
+    summary = verify_run(args.run_dir, out=args.out, log=log, **options)
     for r in summary["rows"]:
         print(
             f"seed {r['seed']} {r['agent']} {r['method']:7s} eps {r['epsilon']:.4f} "

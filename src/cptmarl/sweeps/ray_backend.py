@@ -48,6 +48,27 @@ def import_ray():
     return ray, tune
 
 
+def executor_for(
+    backend: str, address: str | None, storage: Path, max_concurrent: int | None = None
+) -> Callable[[dict[str, tuple]], dict[str, CallOutcome]] | None:
+    """The ``executor(calls) -> outcomes`` of ``--backend``/``--address``: None for ``local``,
+    [`run_calls`][cptmarl.sweeps.ray_backend.run_calls] on Ray (checked now: the extra is
+    installed, a cluster's address is reachable) for ``ray``; a one-line UserError for
+    ``--address`` without ``--backend ray``."""
+    if address is not None and backend != "ray":
+        raise UserError("--address needs --backend ray")
+    if backend != "ray":
+        return None
+    import functools
+
+    import_ray()
+    if address is not None:
+        check_address(address)
+    return functools.partial(
+        run_calls, storage=storage, address=address, max_concurrent=max_concurrent
+    )
+
+
 def check_address(address: str) -> None:
     """Fail fast, in one line, when ``host:port`` of a Ray cluster cannot be reached."""
     if address in ("auto", "local"):

@@ -21,6 +21,7 @@ bootstrap CI over set B's episodes (resampled jointly for both policies).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -224,6 +225,50 @@ def learned_epsilon(
             )
         )
     return results
+
+
+def _quiet(_msg: str) -> None:
+    """The log of a best-response run on a Ray worker (its messages stay there)."""
+
+
+def _timed(*args: Any) -> tuple[list[LearnedEpsilon], float]:
+    """``learned_epsilon(*args)`` and its wall time (s), at the run's torch threads (a Ray
+    worker's own default may differ, and the threads change a run's numbers)."""
+    torch.set_num_threads(int(args[1].threads))
+    start = time.perf_counter()
+    return learned_epsilon(*args), time.perf_counter() - start
+
+
+def learned_epsilons(
+    run_dir: Path,
+    config: Any,
+    judged: dict[int, CPTParams],
+    iterations: int | None,
+    fresh: int,
+    log: Callable[[str], None],
+    executor: Callable[[dict[str, tuple]], dict[str, Any]] | None = None,
+) -> dict[int, tuple[list[LearnedEpsilon], float]]:
+    """[`learned_epsilon`][cptmarl.verify.learned.learned_epsilon] of every judged agent
+    (index -> judge), with each agent's wall time: one after another here, or each agent's
+    best responses as one call of ``executor`` (``--backend ray``: one Ray Tune trial per
+    agent, at the run's torch threads; on a cluster the run directory must be on a path every
+    node reads). A failed call is a one-line UserError naming the agent."""
+    from cptmarl.errors import UserError
+
+    if executor is None:
+        return {i: _timed(run_dir, config, i, p, iterations, fresh, log) for i, p in judged.items()}
+    calls = {
+        f"agent-{i}": (_timed, (run_dir, config, i, p, iterations, fresh, _quiet), config.threads)
+        for i, p in judged.items()
+    }
+    log(f"verify: {len(calls)} agents' best responses as Ray trials")
+    outcomes = executor(calls)
+    for name, outcome in outcomes.items():
+        if outcome.error is not None:
+            raise UserError(
+                f"verify --method learned: {name}'s best responses failed: {outcome.error}"
+            )
+    return {i: outcomes[f"agent-{i}"].value for i in judged}
 
 
 def _value(x: torch.Tensor, params: CPTParams) -> torch.Tensor:

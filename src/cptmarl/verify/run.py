@@ -158,6 +158,8 @@ def verify_run(
     learned_seeds: int = 2,
     threads: int | None = None,
     log: Callable[[str], None] | None = None,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Verify a finished run; writes ``out`` (default ``run_dir/verify``) and returns a summary.
 
@@ -173,6 +175,8 @@ def verify_run(
         learned_iterations, learned_seeds: the learned best responses' budget (default: the
             run's iterations) and fresh seeds per run seed (one warm-started seed is added).
         threads: torch's CPU threads (default: the run's ``threads``).
+        backend, address: ``ray`` trains each agent's learned best responses as a Ray Tune
+            trial (local Ray, or the cluster at ``address``); ``local`` one after another.
     """
     from cptmarl.training.evaluate import load_trained
 
@@ -241,25 +245,27 @@ def verify_run(
     out = Path(out) if out is not None else run_dir / "verify"
     rows: list[dict[str, Any]] = []
     by_obs: list[dict[str, Any]] = []
+    plans = {}  # agent -> (label, params, rival slope, methods)
     for i in chosen:
         label, params = judged if judged is not None else _own_judge(risks[i])
-        objective = "mean" if is_mean_judge(params) else "cpt"
         slope = None
         if config.env == "auction":
             rivals = [risks[j].policy for j in range(len(names)) if j != i]
             slope = auction_rival_slope(rivals, len(names))
         exact_ok = slope is not None or config.env == "casino"
-        for m in _choose_methods(method, env0, exact_ok, learned_ok=kept is None):
+        plans[i] = (label, params, slope, _choose_methods(method, env0, exact_ok, kept is None))
+    learned = _learned(
+        run_dir, out, config, plans, learned_iterations, learned_seeds, log, backend, address
+    )
+    for i, (label, params, slope, methods) in plans.items():
+        objective = "mean" if is_mean_judge(params) else "cpt"
+        for m in methods:
             log(f"verify: {names[i]} ({label}) by {m} ...")
             common = {"agent": names[i], "method": m, "objective": objective, "judge": label}
             start = time.perf_counter()
             if m == "learned":
-                from cptmarl.verify.learned import learned_epsilon
-
-                results = learned_epsilon(
-                    run_dir, config, i, params, learned_iterations, learned_seeds, log
-                )
-                wall = (time.perf_counter() - start) / S
+                results, wall = learned[i]
+                wall /= S
                 for s, r in zip(config.seeds, results, strict=True):
                     rows.append(_row(s, common, r, wall))
                 continue
@@ -300,6 +306,23 @@ def verify_run(
     }
     _write(out, rows, by_obs, summary, config)
     return summary
+
+
+def _learned(run_dir, out, config, plans, iterations, fresh, log, backend, address) -> dict:
+    """The learned best responses of the agents whose methods include ``learned``: agent ->
+    (results per seed, wall s); on Ray with Tune's files beside ``out``, removed after."""
+    from cptmarl.sweeps.ray_backend import executor_for
+    from cptmarl.verify.learned import learned_epsilons
+
+    judged = {i: plan[1] for i, plan in plans.items() if "learned" in plan[3]}
+    storage = out.parent / f".{out.name}.ray-{os.getpid()}"  # a dead one's: see _staging
+    executor = executor_for(backend, address, storage)
+    if not judged:
+        return {}
+    try:
+        return learned_epsilons(run_dir, config, judged, iterations, fresh, log, executor)
+    finally:
+        shutil.rmtree(storage, ignore_errors=True)
 
 
 #: The settings' ranges: (least, most); the most keeps one call within memory and hours.
