@@ -134,6 +134,7 @@ SPECIFIC: dict[tuple[tuple[str, ...], str], list[str]] = {
     (("sweep",), "--retries"): ["-1"],
     (("check",), "dir"): ["{tmp}/missing", "{file}", "{tmp}", ""],
     (("verify",), "run_dir"): ["{tmp}/missing", "{file}", "{tmp}", ""],
+    (("verify",), "--address"): ["no-port", "127.0.0.1:1"],
     (("verify",), "--as"): [
         "tk93",
         "{alpha: -1, beta: 1, lam: 1, gamma: 1, delta: 1}",

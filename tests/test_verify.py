@@ -228,14 +228,17 @@ def test_learned_best_responses_on_ray_match_the_local_ones(tiny_auction_run, tm
     training them here (same seeds, same threads), and Tune's files do not stay in the run."""
     pytest.importorskip("ray")
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
+    from cptmarl.sweeps.ray_backend import executor_for
+
     options = dict(method="learned", learned_iterations=1, learned_seeds=1, threads=1)
     here = verify_run(tiny_auction_run, out=tmp_path / "here", **options)
-    on_ray = verify_run(tiny_auction_run, out=tmp_path / "ray", backend="ray", **options)
+    executor = executor_for("ray", None, tmp_path / "tune")
+    on_ray = verify_run(tiny_auction_run, out=tmp_path / "ray", executor=executor, **options)
     for a, b in zip(here["rows"], on_ray["rows"], strict=True):
         assert (a["seed"], a["agent"], a["epsilon"]) == (b["seed"], b["agent"], b["epsilon"])
-    assert not list(tmp_path.glob(".ray*")) and not list(tiny_auction_run.glob(".verify*"))
+    assert not list(tiny_auction_run.glob(".verify*"))
     with pytest.raises(UserError, match="--address needs --backend ray"):
-        verify_run(tiny_auction_run, out=tmp_path / "x", address="10.0.0.1:6379", **options)
+        executor_for("local", "10.0.0.1:6379", tmp_path / "tune")
 
 
 def test_cli_verify_one_line_errors(tiny_auction_run, capsys):

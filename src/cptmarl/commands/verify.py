@@ -84,6 +84,23 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import os
+    import shutil
+
+    from cptmarl.sweeps.ray_backend import executor_for
+
+    # Tune's files beside the output (a path a cluster's nodes share), removed afterwards
+    storage = (Path(args.out).parent if args.out else Path(args.run_dir)) / (
+        f".verify.ray-{os.getpid()}"
+    )
+    executor = executor_for(args.backend, args.address, storage)
+    try:
+        return _verify(args, executor)
+    finally:
+        shutil.rmtree(storage, ignore_errors=True)
+
+
+def _verify(args: argparse.Namespace, executor) -> int:
     from cptmarl.verify import verify_reproduction, verify_run
 
     options = {
@@ -96,8 +113,7 @@ def run(args: argparse.Namespace) -> int:
         "learned_iterations": args.iterations,
         "learned_seeds": args.br_seeds,
         "threads": args.threads,
-        "backend": args.backend,
-        "address": args.address,
+        "executor": executor,
     }
     log = lambda msg: print(msg, file=sys.stderr)  # noqa: E731
     if (

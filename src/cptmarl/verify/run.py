@@ -158,8 +158,7 @@ def verify_run(
     learned_seeds: int = 2,
     threads: int | None = None,
     log: Callable[[str], None] | None = None,
-    backend: str = "local",
-    address: str | None = None,
+    executor: Callable[[dict[str, tuple]], dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Verify a finished run; writes ``out`` (default ``run_dir/verify``) and returns a summary.
 
@@ -175,8 +174,10 @@ def verify_run(
         learned_iterations, learned_seeds: the learned best responses' budget (default: the
             run's iterations) and fresh seeds per run seed (one warm-started seed is added).
         threads: torch's CPU threads (default: the run's ``threads``).
-        backend, address: ``ray`` trains each agent's learned best responses as a Ray Tune
-            trial (local Ray, or the cluster at ``address``); ``local`` one after another.
+        executor: runs each agent's learned best responses as one call (``cptmarl verify
+            --backend ray``: a Ray Tune trial each,
+            `cptmarl.sweeps.ray_backend.executor_for`); None: one after another
+            here.
     """
     from cptmarl.training.evaluate import load_trained
 
@@ -254,9 +255,14 @@ def verify_run(
             slope = auction_rival_slope(rivals, len(names))
         exact_ok = slope is not None or config.env == "casino"
         plans[i] = (label, params, slope, _choose_methods(method, env0, exact_ok, kept is None))
-    learned = _learned(
-        run_dir, out, config, plans, learned_iterations, learned_seeds, log, backend, address
-    )
+    judged_by_learning = {i: plan[1] for i, plan in plans.items() if "learned" in plan[3]}
+    learned = {}
+    if judged_by_learning:
+        from cptmarl.verify.learned import learned_epsilons
+
+        learned = learned_epsilons(
+            run_dir, config, judged_by_learning, learned_iterations, learned_seeds, log, executor
+        )
     for i, (label, params, slope, methods) in plans.items():
         objective = "mean" if is_mean_judge(params) else "cpt"
         for m in methods:
@@ -306,23 +312,6 @@ def verify_run(
     }
     _write(out, rows, by_obs, summary, config)
     return summary
-
-
-def _learned(run_dir, out, config, plans, iterations, fresh, log, backend, address) -> dict:
-    """The learned best responses of the agents whose methods include ``learned``: agent ->
-    (results per seed, wall s); on Ray with Tune's files beside ``out``, removed after."""
-    from cptmarl.sweeps.ray_backend import executor_for
-    from cptmarl.verify.learned import learned_epsilons
-
-    judged = {i: plan[1] for i, plan in plans.items() if "learned" in plan[3]}
-    storage = out.parent / f".{out.name}.ray-{os.getpid()}"  # a dead one's: see _staging
-    executor = executor_for(backend, address, storage)
-    if not judged:
-        return {}
-    try:
-        return learned_epsilons(run_dir, config, judged, iterations, fresh, log, executor)
-    finally:
-        shutil.rmtree(storage, ignore_errors=True)
 
 
 #: The settings' ranges: (least, most); the most keeps one call within memory and hours.
