@@ -31,3 +31,18 @@ def directory_path(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("an empty path is not a directory; name one")
     return Path(text)
+
+
+def add_ray_backend(parser: argparse.ArgumentParser, ray_does: str) -> None:
+    """``--backend local|ray`` and ``--address HOST:PORT``; ``ray_does`` says what runs as Ray
+    Tune trials (e.g. "each run a Ray Tune trial")."""
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help=f"local: this machine (default); ray: {ray_does} (needs the extra cptmarl[ray]; "
+        "see docs/sweeps.md)",
+    )
+    parser.add_argument(
+        "--address", default=None, help="with --backend ray: join this Ray cluster (HOST:PORT)"
+    )

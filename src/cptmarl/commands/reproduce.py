@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from cptmarl.commands.arguments import directory_path, whole_number
+from cptmarl.commands.arguments import add_ray_backend, directory_path, whole_number
 
 
 def register(subparsers) -> None:
@@ -55,16 +55,7 @@ def register(subparsers) -> None:
         "threads (default: the machine's cores); with --backend ray: at most this many trials "
         "at once (default: as many as the CPUs allow)",
     )
-    parser.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="local: this machine (--jobs processes; default); ray: each run a Ray Tune trial "
-        "(needs the extra cptmarl[ray]; see docs/sweeps.md)",
-    )
-    parser.add_argument(
-        "--address", default=None, help="with --backend ray: join this Ray cluster (HOST:PORT)"
-    )
+    add_ray_backend(parser, "each run a Ray Tune trial (local: --jobs processes)")
     parser.add_argument(
         "--resume",
         action="store_true",

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from cptmarl.commands.arguments import directory_path, whole_number
+from cptmarl.commands.arguments import add_ray_backend, directory_path, whole_number
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -70,16 +70,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--threads", type=whole_number, default=None, help="torch CPU threads (default: the run's)"
     )
-    p.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="learned: train each agent's best responses one after another (local) or each as "
-        "a Ray Tune trial (ray; needs the extra cptmarl[ray])",
-    )
-    p.add_argument(
-        "--address", default=None, help="with --backend ray: join this Ray cluster (HOST:PORT)"
-    )
+    add_ray_backend(p, "learned: each agent's best responses a Ray Tune trial")
     p.set_defaults(handler=run)
 
 
