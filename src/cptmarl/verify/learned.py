@@ -21,6 +21,7 @@ bootstrap CI over set B's episodes (resampled jointly for both policies).
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -123,24 +124,49 @@ def _warm_start(learner: Any, run_policy: dict[str, Any], agent: int, positions,
 
 
 def _outcomes(
-    seed_envs, act: Callable[[torch.Tensor], torch.Tensor], agent: int, seed: int, gamma: float
+    seed_envs, act: Callable[[torch.Tensor], torch.Tensor], seed: int, gamma: float
 ) -> torch.Tensor:
-    """The agent's outcome (endowment + discounted return) of one noise-free episode per env
-    copy, ``[S, E]`` float64; every seed block reset with the same ``seed``."""
+    """Every agent's outcome (endowment + discounted return) of one noise-free episode per env
+    copy, ``[S, E, N]`` float64; every seed block reset with the same ``seed``."""
     S, E = seed_envs.S, seed_envs.E
     obs = seed_envs.reset([seed] * S)
-    start = torch.stack([endowment(e)[:, agent] for e in seed_envs.envs]).reshape(S, E).to(F64)
-    total = torch.zeros(S, E, dtype=F64)
-    done = torch.zeros(S, E, dtype=torch.bool)
+    start = torch.stack([endowment(e) for e in seed_envs.envs]).reshape(S, E, -1).to(F64)
+    total = torch.zeros_like(start)
+    done = torch.zeros(S, E, 1, dtype=torch.bool)
     for t in range(seed_envs.envs[0].max_steps):
         step = seed_envs.step(act(obs))
-        r = step.rewards[..., agent].cpu().to(F64)
+        r = step.rewards.cpu().to(F64).reshape(S, E, -1)
         total += torch.where(done, torch.zeros_like(r), r * gamma**t)
-        done |= (step.terminated | step.truncated).cpu()
+        done |= (step.terminated | step.truncated).cpu().reshape(S, E, 1)
         obs = step.obs
         if bool(done.all()):
             break
     return start + total
+
+
+class PolicyOutcomes(NamedTuple):
+    """The run's own policy on the two held-out sets: every agent's outcomes, ``[S, E, N]``
+    float64 each, computed once for all the agents judged."""
+
+    set_a: torch.Tensor
+    set_b: torch.Tensor
+
+
+def policy_outcomes(run_dir: Path, config: Any, episodes: int = EPISODES) -> PolicyOutcomes:
+    """[`PolicyOutcomes`][cptmarl.verify.learned.PolicyOutcomes] of the run's checkpointed
+    policy, every seed stacked, noise-free."""
+    from cptmarl.training.evaluate import load_trained
+    from cptmarl.training.seed_envs import SeedEnvs
+
+    _, setup, _ = load_trained(run_dir)
+    kwargs, S = dict(config.env_kwargs), len(config.seeds)
+
+    def on(seed: int) -> torch.Tensor:
+        envs = SeedEnvs(config.env, episodes, setup.device, [seed] * S, kwargs)
+        with torch.no_grad():
+            return _outcomes(envs, lambda o: setup.learner.act(o, 0.0), seed, config.gamma)
+
+    return PolicyOutcomes(on(_SET_A), on(_SET_B))
 
 
 def learned_epsilon(
@@ -154,10 +180,11 @@ def learned_epsilon(
     episodes: int = EPISODES,
     n_boot: int = 200,
     level: float = 0.95,
+    policy: PolicyOutcomes | None = None,
 ) -> list[LearnedEpsilon]:
-    """Learned ε of agent ``agent`` for every seed of the run (see the module docstring)."""
+    """Learned ε of agent ``agent`` for every seed of the run (see the module docstring);
+    ``policy``: the run policy's held-out outcomes, where the caller has them already."""
     from cptmarl.errors import UserError
-    from cptmarl.training.evaluate import load_trained
     from cptmarl.training.io import latest_policy, load_checkpoint
     from cptmarl.training.seed_envs import SeedEnvs
     from cptmarl.training.trainer import Trainer
@@ -178,23 +205,19 @@ def learned_epsilon(
     )
     while trainer.iteration < br_config.iterations:
         trainer.run_iteration()
-    _, run_setup, _ = load_trained(run_dir)
-    S, device = len(config.seeds), run_setup.device
-    br_learner, run_learner = trainer.setup.learner, run_setup.learner
-    kwargs = dict(config.env_kwargs)
+    S, device = len(config.seeds), trainer.setup.device
+    br_learner, kwargs = trainer.setup.learner, dict(config.env_kwargs)
+    if policy is None:
+        policy = policy_outcomes(run_dir, config, episodes)
 
-    def outcomes(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
-        br_envs = SeedEnvs(config.env, episodes, device, [seed] * len(faces), kwargs)
-        run_envs = SeedEnvs(config.env, episodes, device, [seed] * S, kwargs)
+    def best_responses(seed: int) -> torch.Tensor:
+        envs = SeedEnvs(config.env, episodes, device, [seed] * len(faces), kwargs)
         with torch.no_grad():
-            x_br = _outcomes(br_envs, lambda o: br_learner.act(o, 0.0), agent, seed, config.gamma)
-            x_pol = _outcomes(
-                run_envs, lambda o: run_learner.act(o, 0.0), agent, seed, config.gamma
-            )
-        return x_br.view(S, per, episodes), x_pol  # [S, R+1, E], [S, E]
+            x = _outcomes(envs, lambda o: br_learner.act(o, 0.0), seed, config.gamma)
+        return x[..., agent].reshape(S, per, episodes)  # [S, R+1, E]
 
-    xa_br, xa_pol = outcomes(_SET_A)
-    xb_br, xb_pol = outcomes(_SET_B)
+    xa_br, xa_pol = best_responses(_SET_A), policy.set_a[..., agent]
+    xb_br, xb_pol = best_responses(_SET_B), policy.set_b[..., agent]
     gen = torch.Generator().manual_seed(0)
     results = []
     for s in range(S):
@@ -231,12 +254,12 @@ def _quiet(_msg: str) -> None:
     """The log of a best-response run on a Ray worker (its messages stay there)."""
 
 
-def _timed(*args: Any) -> tuple[list[LearnedEpsilon], float]:
-    """``learned_epsilon(*args)`` and its wall time (s), at the run's torch threads (a Ray
-    worker's own default may differ, and the threads change a run's numbers)."""
+def _timed(*args: Any, **kwargs: Any) -> tuple[list[LearnedEpsilon], float]:
+    """``learned_epsilon(*args, **kwargs)`` and its wall time (s), at the run's torch threads
+    (a Ray worker's own default may differ, and the threads change a run's numbers)."""
     torch.set_num_threads(int(args[1].threads))
     start = time.perf_counter()
-    return learned_epsilon(*args), time.perf_counter() - start
+    return learned_epsilon(*args, **kwargs), time.perf_counter() - start
 
 
 def learned_epsilons(
@@ -252,23 +275,37 @@ def learned_epsilons(
     (index -> judge), with each agent's wall time: one after another here, or each agent's
     best responses as one call of ``executor`` (``--backend ray``: one Ray Tune trial per
     agent, at the run's torch threads; on a cluster the run directory must be on a path every
-    node reads). A failed call is a one-line UserError naming the agent."""
+    node reads). A failed call is a one-line UserError naming the agent. The run policy's
+    held-out episodes are played once, here, for every judged agent; each agent's wall time
+    includes its share of them."""
     from cptmarl.errors import UserError
 
+    start = time.perf_counter()
+    policy = policy_outcomes(run_dir, config)
+    share = (time.perf_counter() - start) / max(len(judged), 1)
     if executor is None:
-        return {i: _timed(run_dir, config, i, p, iterations, fresh, log) for i, p in judged.items()}
-    calls = {
-        f"agent-{i}": (_timed, (run_dir, config, i, p, iterations, fresh, _quiet), config.threads)
-        for i, p in judged.items()
-    }
-    log(f"verify: {len(calls)} agents' best responses as Ray trials")
-    outcomes = executor(calls)
-    for name, outcome in outcomes.items():
-        if outcome.error is not None:
-            raise UserError(
-                f"verify --method learned: {name}'s best responses failed: {outcome.error}"
+        timed = {
+            i: _timed(run_dir, config, i, p, iterations, fresh, log, policy=policy)
+            for i, p in judged.items()
+        }
+    else:
+        calls = {
+            f"agent-{i}": (
+                functools.partial(_timed, policy=policy),
+                (run_dir, config, i, p, iterations, fresh, _quiet),
+                config.threads,
             )
-    return {i: outcomes[f"agent-{i}"].value for i in judged}
+            for i, p in judged.items()
+        }
+        log(f"verify: {len(calls)} agents' best responses as Ray trials")
+        outcomes = executor(calls)
+        for name, outcome in outcomes.items():
+            if outcome.error is not None:
+                raise UserError(
+                    f"verify --method learned: {name}'s best responses failed: {outcome.error}"
+                )
+        timed = {i: outcomes[f"agent-{i}"].value for i in judged}
+    return {i: (rows, wall + share) for i, (rows, wall) in timed.items()}
 
 
 def _value(x: torch.Tensor, params: CPTParams) -> torch.Tensor:
