@@ -20,6 +20,10 @@ The ex-ante figures average ε over the states of theory check T6's grid (every 
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+from typing import Any
+
 import torch
 
 from cptmarl.cpt import CPTParams, cpt_value_batched, inverse_utility
@@ -117,3 +121,79 @@ def exact_casino_epsilon(
         best_action=best.flatten(),
         policy_action=theta.to(F64).flatten(),
     )
+
+
+def episode_epsilon_mean_judge(
+    exposure: Callable[[int, torch.Tensor], torch.Tensor],
+    start_gain: tuple[float, float],
+    *,
+    rounds: int,
+    p_win: float,
+    odds: float,
+    stake: float,
+    gamma: float = 1.0,
+    exposures: tuple[float, float] = (0.0, 1.0),
+    n_start: int = 401,
+) -> torch.Tensor:
+    """Exact whole-episode ε of a casino policy judged by the mean: the number ``--method
+    learned`` estimates (from below).
+
+    Expected value is time-consistent, so the best plan from the start bets the same at every
+    state: the most exposure allowed when a bet gains on average (``p_win * (1 + odds) > 1``),
+    the least otherwise. The policy's shortfall is then, exactly,
+
+        ε = E_{G_0} E_π [ sum_t gamma^t * stake * e * (theta* - theta_t(G_t)) ],
+        e = p_win * (1 + odds) - 1,
+
+    over the binomial tree of every start gain (each branch enumerated), with ``G_0`` uniform
+    on ``start_gain`` (midpoint rule on ``n_start`` gains; one gain when both ends agree).
+
+    Args:
+        exposure: ``exposure(t, gains)``: the policy's exposures at round ``t`` and the gains
+            ``gains`` ``[S, K]`` (``S`` seeds; ``[1, K]`` at round 0), ``[S, K]``.
+        start_gain: ``(low, high)`` of ``G_0``.
+        exposures: ``(least, most)`` the best plan may bet: ``(0, 1)`` is the game's own range;
+            a narrower one is the range a family of actors can reach (``actor_exposures``),
+            against which a policy just outside it scores a small negative ε.
+
+    Returns: ε per seed, float64 ``[S]`` (money units: for the mean, ε is its own CE).
+    """
+    low, high = start_gain
+    k = 1 if high == low else n_start
+    gains = (low + (high - low) * (torch.arange(k, dtype=F64) + 0.5) / k).unsqueeze(0)
+    prob = torch.full((k,), 1.0 / k, dtype=F64)
+    edge = p_win * (1.0 + odds) - 1.0
+    best = exposures[1] if edge > 0 else exposures[0]
+    eps = torch.zeros(1, dtype=F64)
+    for t in range(rounds):
+        theta = exposure(t, gains).to(F64).clamp(0.0, 1.0)  # [S, K]
+        eps = eps + (gamma**t * stake * edge * (best - theta) * prob).sum(-1)
+        gains = torch.cat([gains + odds * stake * theta, gains - stake * theta], dim=-1)
+        prob = torch.cat([prob * p_win, prob * (1.0 - p_win)])
+    return eps
+
+
+def actor_exposures(preact_limit: float | None) -> tuple[float, float]:
+    """The exposures an actor reaches at its ``preact_limit``: ``(1 ± tanh(L)) / 2`` (the whole
+    [0, 1] without a limit). The limit is a penalty, not a wall, so an actor may end slightly
+    beyond it."""
+    if preact_limit is None:
+        return (0.0, 1.0)
+    half = math.tanh(float(preact_limit)) / 2.0
+    return (0.5 - half, 0.5 + half)
+
+
+def learner_exposure(learner: Any, agent: int, rounds: int, gain_scale: float):
+    """``exposure(t, gains)`` of ``episode_epsilon_mean_judge`` from a learner's noise-free
+    actors (every seed stacked), each state shown as the casino shows it."""
+    from cptmarl.envs.casino import action_to_exposure
+
+    def exposure(t: int, gains: torch.Tensor) -> torch.Tensor:
+        g = gains.expand(learner.S, -1).to(learner.device, torch.float32)
+        state = torch.stack([torch.full_like(g, t / rounds), g / gain_scale], dim=-1)
+        obs = torch.nn.functional.pad(state, (0, learner.D - 2)).unsqueeze(1)
+        with torch.no_grad():
+            action = learner.act(obs.expand(-1, learner.N, -1, -1), 0.0)
+        return action_to_exposure(action[:, agent, :, 0]).to("cpu", F64)
+
+    return exposure
