@@ -84,6 +84,8 @@ bench: $(STAMP)
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/pettingzoo_vector.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/fit.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/verify.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/verify_learned.py
+	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/verify_casino.py
 	OMP_NUM_THREADS=1 $(BIN)/python benchmarks/scaling.py
 
 # The CUDA tests and GPU timings into benchmarks/results/gpu.md ("not measured" without a GPU).

@@ -41,8 +41,6 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "verify.md")
     ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--learned-preset", default="spread-baseline-distance-distributional")
-    ap.add_argument("--learned-iterations", type=int, default=10)
     args = ap.parse_args()
     load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
@@ -66,9 +64,6 @@ def main() -> int:
                 half = max((r["ce_ci_high"] - r["ce_ci_low"]) / 2 for r in summary["rows"])
                 rows.append((threads, method, wall, cpu, half, summary["rows"]))
                 print(f"{method} threads={threads}: {wall:.1f} s wall, {cpu:.1f} s CPU", flush=True)
-    learned = (
-        learned_cost(args.learned_preset, args.learned_iterations) if args.learned_preset else None
-    )
     lines = [
         "# `cptmarl verify`: cost and precision",
         "",
@@ -107,43 +102,13 @@ def main() -> int:
             f"| {g['seed']} | {g['epsilon_ce']:.3f} [{g['ce_ci_low']:.3f}, "
             f"{g['ce_ci_high']:.3f}] | {e['epsilon_ce']:.3f} | {'yes' if inside else 'no'} |"
         )
-    if learned is not None:
-        preset, iters, train_s, verify_s, rows = learned
-        lines += [
-            "",
-            f"Learned best responses: `{preset}` trained {iters} iterations on 2 seeds "
-            f"({train_s:.1f} s), then `verify --method learned` at the run's budget, every agent: "
-            f"{verify_s:.1f} s, {verify_s / train_s:.2f}x the run's training (target 1.5x).",
-            "",
-            "| seed | agent | ε [95% CI] |",
-            "|---:|---|---|",
-        ]
-        for r in rows:
-            lines.append(
-                f"| {r['seed']} | {r['agent']} | {r['epsilon']:.3f} "
-                f"[{r['ci_low']:.3f}, {r['ci_high']:.3f}] |"
-            )
+    lines += [
+        "",
+        "Learned best responses: `benchmarks/verify_learned.py` "
+        "([verify-learned.md](verify-learned.md)); the casino against its exact answer: "
+        "`benchmarks/verify_casino.py` ([verify-casino.md](verify-casino.md)).",
+    ]
     write_results(args.out, lines)
-
-
-def learned_cost(preset: str, iterations: int):
-    """Train ``preset`` briefly on 2 seeds, then verify one agent by learned best responses at
-    the run's own budget: the two wall times and the rows."""
-    with tempfile.TemporaryDirectory() as tmp:
-        run = Path(tmp) / "run"
-        config = load_config(
-            preset,
-            overrides={"iterations": iterations, "seeds": [0, 1], "compile": False, "threads": 1},
-        )
-        t0 = time.perf_counter()
-        train(config, run, progress=False)
-        train_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        summary = verify_run(run, method="learned", threads=1, out=Path(tmp) / "v")
-        verify_s = time.perf_counter() - t0
-        print(f"learned: train {train_s:.1f} s, verify {verify_s:.1f} s", flush=True)
-        return preset, iterations, train_s, verify_s, summary["rows"]
-    return 0
 
 
 if __name__ == "__main__":
