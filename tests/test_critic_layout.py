@@ -57,6 +57,27 @@ def test_shared_central_input_is_the_joint_one_with_the_own_action_and_an_agent_
         assert torch.equal(inp[:, l], want)
 
 
+@pytest.mark.parametrize("owners", [list(range(N)), [1, 3]])
+@pytest.mark.parametrize("hidden", [(), (16,), (16, 8)])
+def test_the_shared_pooled_critic_factors_its_first_layer_to_the_same_values(owners, hidden):
+    """The factored first layer (the others' sum taken once per row) gives the values and the
+    gradients of the plain input's MLP, to rounding."""
+    from cptmarl.agents.networks import StackedMLP
+
+    obs, own, others = _tensors(2)
+    layout = CriticLayout("shared_pooled", owners, [D] * N, [A] * N, central=True)
+    critic = StackedMLP(S, layout.width, hidden, 3, generators=None)
+    own_l = own[:, owners].clone().requires_grad_(True)
+    got = layout.values(critic, obs, own_l, others)
+    inp = layout.inputs(obs, own_l, others)
+    want = critic(inp.reshape(S, -1, layout.width)).view(got.shape)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    g_got = torch.autograd.grad(got.square().sum(), [own_l, *critic.parameters()])
+    g_want = torch.autograd.grad(want.square().sum(), [own_l, *critic.parameters()])
+    for a, b in zip(g_got, g_want, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
 @pytest.mark.parametrize("n_agents", [3, 12, 24])
 def test_pooled_layouts_grow_quadratically_where_the_paper_critic_grows_cubically(n_agents):
     """First-layer weights over all critics of a seed, Spread's observation size 4N + 2."""

@@ -29,6 +29,8 @@ from collections.abc import Sequence
 
 import torch
 
+from cptmarl.agents.networks import stacked_mlp
+
 CRITIC_LAYOUTS = ("default", "pooled", "shared", "shared_pooled")
 
 
@@ -118,8 +120,36 @@ class CriticLayout:
     ) -> torch.Tensor:
         """``critic``'s outputs ``[S, L, B, out]`` for the inputs of
         [`inputs`][cptmarl.agents.critic_layout.CriticLayout.inputs]."""
+        if self.shared and self.pooled and self.N > 1 and hasattr(critic, "weights"):
+            return self._shared_pooled_values(critic, obs, own, others)
         inp = self.inputs(obs, own, others)
         S, L, B, W = inp.shape
         if self.shared:  # one network per seed: every owner's rows in one batch
             return critic(inp.reshape(S, L * B, W)).view(S, L, B, -1)
         return critic(inp.reshape(S * L, B, W)).view(S, L, B, -1)
+
+    def _shared_pooled_values(
+        self, critic, obs: torch.Tensor, own: torch.Tensor, others: torch.Tensor
+    ) -> torch.Tensor:
+        """``values`` of the shared pooled critic with its first layer factored: the same
+        function up to rounding. The others' mean is ``(sum - owner's) / (N - 1)``, and the sum
+        is the same for every owner of a row, so its product with the first layer is taken
+        once per row rather than once per owner, and the owner's own terms fold into one
+        ``D + 2A`` wide product: ``L (D + 2A) + (D + A)`` first-layer columns per row instead
+        of ``L (2 (D + A))`` (the id's product is a row of the weights)."""
+        S, B = obs.shape[:2]
+        D, A, L, n = self.D, self.A, self.L, self.N - 1
+        weights, biases = list(critic.weights), list(critic.biases)
+        w_obs, w_act, w_mean_obs, w_mean_act, w_id = weights[0].split([D, A, D, A, self.N], 1)
+        own_obs = obs.index_select(2, self.owners).transpose(1, 2)  # [S, L, B, D]
+        own_taken = others.index_select(2, self.owners).transpose(1, 2)  # [S, L, B, A]
+        per_owner = torch.cat([own_obs, own, own_taken], dim=-1).reshape(S, L * B, D + 2 * A)
+        w_owner = torch.cat([w_obs - w_mean_obs / n, w_act, -w_mean_act / n], dim=1)
+        h = torch.bmm(per_owner, w_owner).view(S, L, B, -1)
+        sums = torch.cat([obs.sum(2), others.sum(2)], dim=-1)  # [S, B, D + A]
+        h_rows = torch.baddbmm(biases[0], sums, torch.cat([w_mean_obs, w_mean_act], 1) / n)
+        h_id = w_id.index_select(1, self.owners)  # [S, L, H]
+        h = (h + h_rows.unsqueeze(1) + h_id.unsqueeze(2)).reshape(S, L * B, -1)
+        if len(weights) > 1:
+            h = stacked_mlp(weights[1:], biases[1:], h.relu_())
+        return h.view(S, L, B, -1)
