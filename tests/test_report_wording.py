@@ -56,7 +56,19 @@ def test_the_floor_rule_is_said_in_words_not_as_nan(tmp_path):
     assert md.count(report.FLOOR_WORDS) == 2  # the summary and the findings table
     # an estimate that merely lacks a CI (no data) is not the floor rule's
     other = fnd.FindingResult("F1", "claim", "fig1", stats.INCONCLUSIVE, result.parts, "")
-    assert report.summary_rows(_rep(tmp_path, [], {}, findings=[other]))[0].effect == "0 [nan, nan]"
+    effect = report.summary_rows(_rep(tmp_path, [], {}, findings=[other]))[0].effect
+    assert effect == f"0 {report.NO_CI_WORDS}"
+
+
+def test_a_statistic_the_runs_cannot_give_is_said_in_words_not_as_nan(tmp_path):
+    """A tiny run's second-half spread (one iteration) has no value: words, not ``nan``."""
+    none = Estimate(float("nan"), float("nan"), float("nan"), (2, 2))
+    part = fnd.Part("variance", "ratio", "> 1", none, stats.INCONCLUSIVE)
+    result = fnd.FindingResult("F1", "claim", "fig1", stats.INCONCLUSIVE, [part], "")
+    rep = _rep(tmp_path, [], {}, findings=[result])
+    assert report.summary_rows(rep)[0].effect == report.NO_ESTIMATE_WORDS
+    md = report.render_markdown(report.build_blocks(rep), tmp_path)
+    assert "nan [" not in md and "[nan" not in md and "width nan" not in md
 
 
 def test_a_fresh_profile_costs_the_runs_own_times(tmp_path):

@@ -80,10 +80,23 @@ def _at_floor(r, p) -> bool:
     )
 
 
+#: What the report says, instead of ``nan [nan, nan]``, for a statistic the runs cannot give
+#: (a second-half spread of a run of two iterations): no estimate, so no verdict from it.
+NO_ESTIMATE_WORDS = "no estimate: too few iterations or seeds for this statistic"
+#: ... and for an estimate without a CI (one seed, or no spread to resample)
+NO_CI_WORDS = "[no CI: too few seeds]"
+
+
 def _value(r, p, width: bool = False) -> str:
-    """A part's value and 95% CI (and the CI's width), or the floor rule's words."""
+    """A part's value and 95% CI (and the CI's width), or the words for a comparison the
+    floor rule stopped or a statistic the runs cannot give."""
     if _at_floor(r, p):
         return FLOOR_WORDS
+    e = p.estimate
+    if not np.isfinite(e.value):
+        return NO_ESTIMATE_WORDS
+    if not (np.isfinite(e.lo) and np.isfinite(e.hi)):
+        return f"{e.fmt().split(' [')[0]} {NO_CI_WORDS}"
     text = p.estimate.fmt()
     return f"{text}, width {_ci_width(p.estimate)}" if width else text
 
