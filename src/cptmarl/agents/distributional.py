@@ -141,16 +141,37 @@ def _pairwise_quantile_huber(
     return (loss + (pred - p) * grad).sum(-1) / kappa
 
 
-def atom_probs(logits: torch.Tensor) -> torch.Tensor:
-    """A mixture critic's atom probabilities ``[..., K]``: the softmax of its logits over the
-    last dim.
+def atom_probs(logits: torch.Tensor, kind: str = "softmax") -> torch.Tensor:
+    """A mixture critic's atom probabilities ``[..., K]`` from its logits: their softmax over the
+    last dim, or their ``sparsemax`` (``kind``).
 
     Written out because torch's CPU softmax over a short last dim (K = 8) costs about 3x these
     three kernels, and an update takes three. The subtracted max is a constant to autograd:
     the softmax does not depend on it, so its true gradient through the max is zero.
     """
+    if kind == "sparsemax":
+        return sparsemax(logits)
     e = (logits - logits.detach().amax(-1, keepdim=True)).exp()
     return e / e.sum(-1, keepdim=True)
+
+
+def sparsemax(z: torch.Tensor) -> torch.Tensor:
+    """The Euclidean projection of ``z`` ``[..., K]`` onto the probability simplex (Martins &
+    Astudillo, 2016): ``max(z - tau, 0)`` with ``tau`` such that the result sums to 1.
+
+    Why, for a mixture critic: a softmax probability is never 0, and reaching near 0 takes a
+    logit far below the others, which a network moves only smoothly with its input. A certain
+    outcome (a bid that always wins) is then predicted with a few percent of loss left on it,
+    and CPT's weighting, steepest near certainty, punishes exactly that. Sparsemax gives exact
+    zeros, piecewise linearly in the logits, so the critic can say "certain" where the data are,
+    and its gradient still reaches every atom in the support.
+    """
+    zs = z.sort(-1, descending=True).values
+    k = torch.arange(1, z.shape[-1] + 1, device=z.device, dtype=z.dtype)
+    cumulative = zs.cumsum(-1)
+    support = (1 + k * zs > cumulative).sum(-1, keepdim=True)  # the largest such k, >= 1
+    tau = (cumulative.gather(-1, support - 1) - 1) / support
+    return (z - tau).clamp(min=0)
 
 
 def mixture_crps(
@@ -179,7 +200,11 @@ def mixture_crps(
 
 
 def mixture_unit_mass_surrogate(
-    locs: torch.Tensor, logits: torch.Tensor, target_locs: torch.Tensor, target_probs: torch.Tensor
+    locs: torch.Tensor,
+    logits: torch.Tensor,
+    target_locs: torch.Tensor,
+    target_probs: torch.Tensor,
+    probs: str = "softmax",
 ) -> torch.Tensor:
     """The ``unit_mass`` training rule of a mixture critic: ``[...]``, a surrogate whose
     gradient (not its value: log [`mixture_crps`][cptmarl.agents.distributional.mixture_crps]) is
@@ -201,7 +226,7 @@ def mixture_unit_mass_surrogate(
     and the fixed points with every ``p_k > 0`` are the CRPS's.
     """
     with torch.no_grad():
-        p, z = atom_probs(logits), locs.detach()
+        p, z = atom_probs(logits, probs), locs.detach()
         y, q = target_locs.detach(), target_probs.detach()
         to_target = z.unsqueeze(-1) - y.unsqueeze(-2)  # [..., K, K']
         to_self = z.unsqueeze(-1) - z.unsqueeze(-2)  # [..., K, K]
@@ -305,12 +330,16 @@ class DistributionalCPTMADDPG(CPTMADDPG):
 
     def _dist(self, critic, obs, own, others):
         """``(atoms, logits)`` ``[S, L, B, K]`` each; logits is None for quantile critics (their
-        atoms are equally likely); a mixture's probabilities are ``atom_probs(logits)``."""
+        atoms are equally likely); a mixture's probabilities are ``self._probs(logits)``."""
         out = self._atoms(critic, obs, own, others)
         if self.spec.distribution == "quantile":
             return out, None
         locs, logits = out.chunk(2, dim=-1)  # output width 2K
         return locs, logits
+
+    def _probs(self, logits: torch.Tensor) -> torch.Tensor:
+        """The mixture's atom probabilities, as ``spec.atom_probs`` makes them."""
+        return atom_probs(logits, self.spec.atom_probs)
 
     def _learners(self, x: torch.Tensor) -> torch.Tensor:
         """Rows of the learning agents along dim 1 (``[S, N, ...]`` -> ``[S, L, ...]``)."""
@@ -374,7 +403,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
                 z_next, logits_next = self._dist(self.target_critic, next_obs, a_next, a_next)
                 not_done = (~batch.terminated).to(rewards.dtype).view(self.S, 1, -1, 1)
                 target = rewards + spec.gamma * not_done * z_next  # [S, L, B, M]
-                q_next = None if logits_next is None else atom_probs(logits_next)
+                q_next = None if logits_next is None else self._probs(logits_next)
             else:  # one-shot: the target distribution is the reward, one atom of mass 1
                 target = rewards
                 q_next = None if spec.distribution == "quantile" else torch.ones_like(rewards)
@@ -385,11 +414,12 @@ class DistributionalCPTMADDPG(CPTMADDPG):
                 loss = quantile_huber_loss(z, target, taus, spec.huber_kappa).mean(-1)  # [S, L]
                 return loss, loss
             if spec.mixture_loss == "unit_mass":
-                step = mixture_unit_mass_surrogate(z, logits, target, q_next).mean(-1)
+                step = mixture_unit_mass_surrogate(z, logits, target, q_next, spec.atom_probs)
+                step = step.mean(-1)
                 with torch.no_grad():  # what is logged: the CRPS itself
-                    crps = mixture_crps(z, atom_probs(logits), target, q_next).mean(-1)
+                    crps = mixture_crps(z, self._probs(logits), target, q_next).mean(-1)
                 return step, crps
-            loss = mixture_crps(z, atom_probs(logits), target, q_next).mean(-1)
+            loss = mixture_crps(z, self._probs(logits), target, q_next).mean(-1)
             return loss, loss
 
         critic_loss = self._step(self.critic, self.critic_opt, critic_objective, adam, "critic")
@@ -433,7 +463,7 @@ class DistributionalCPTMADDPG(CPTMADDPG):
         """Each learner's objective ``[S, L, B]`` of its critic's output ``(z, logits)``."""
         if logits is None:
             return atoms_value(z, params, is_cpt, gain, discount)
-        return mixture_value(z, atom_probs(logits), params, is_cpt, gain, discount)
+        return mixture_value(z, self._probs(logits), params, is_cpt, gain, discount)
 
     @torch.no_grad()
     def _search_targets(self, batch, search: SearchDraws, params, is_cpt, gain, discount):

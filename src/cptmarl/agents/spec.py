@@ -38,6 +38,9 @@ class LearnerSpec:
     distribution: str = "quantile"
     n_atoms: int = 8
     mixture_loss: str = "crps"
+    #: how a mixture critic's logits become probabilities: "softmax" or "sparsemax" (exact
+    #: zeros: a certain outcome can be predicted as certain)
+    atom_probs: str = "softmax"
     #: distributional CPT actors value "episode" outcomes (gain so far + discounted return to
     #: go) or the "return_to_go" alone (see TrainConfig.cpt_outcome)
     cpt_outcome: str = "episode"

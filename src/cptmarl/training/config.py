@@ -25,6 +25,7 @@ CRITIC_INPUTS = ("own", "central")
 CRITIC_LAYOUTS = ("default", "pooled", "shared", "shared_pooled")
 DISTRIBUTIONS = ("quantile", "mixture")
 MIXTURE_LOSSES = ("crps", "unit_mass")
+ATOM_PROBS = ("softmax", "sparsemax")
 AVERAGE_OF = ("weights", "actions")
 CPT_OUTCOMES = ("episode", "return_to_go")
 REPLAY_STORAGES = ("memory", "disk")
@@ -128,6 +129,10 @@ class TrainConfig:
     #: how a mixture critic steps: "crps" (its gradient) or "unit_mass" (each atom moves as if
     #: it had unit mass, so atoms whose probability fell near 0 come back; for rare outcomes)
     mixture_loss: str = "crps"
+    #: how a mixture critic's logits become atom probabilities: "softmax", or "sparsemax", whose
+    #: exact zeros let the critic predict a certain outcome as certain (the sure-win bid; CPT's
+    #: weighting is steepest near certainty); docs/learner.md
+    atom_probs: str = "softmax"
     #: what a distributional CPT actor values at step t: "episode" (the paper's Phi is over
     #: episode returns): CPT(G_t + gamma^t Z(o_t, a)), G_t the discounted gain of the episode so
     #: far plus the env's endowment; "return_to_go": CPT(Z(o_t, a)). The same in one-shot games.
@@ -356,6 +361,10 @@ def validate(c: TrainConfig) -> None:
     _check(
         c.mixture_loss in MIXTURE_LOSSES,
         f"mixture_loss must be one of {', '.join(MIXTURE_LOSSES)}, got {c.mixture_loss!r}",
+    )
+    _check(
+        c.atom_probs in ATOM_PROBS,
+        f"atom_probs must be one of {', '.join(ATOM_PROBS)}, got {c.atom_probs!r}",
     )
     _check(
         c.distribution in DISTRIBUTIONS,

@@ -100,6 +100,7 @@ def build(config: TrainConfig) -> Setup:
         distribution=config.distribution,
         n_atoms=config.n_atoms,
         mixture_loss=config.mixture_loss,
+        atom_probs=config.atom_probs,
         cpt_outcome=config.cpt_outcome,
         preact_limit=config.preact_limit,
         action_search=config.action_search,
