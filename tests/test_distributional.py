@@ -285,6 +285,7 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
         ({"n_atoms": 1}, "n_atoms must be an integer >= 2"),
         ({"distribution": "normal"}, "distribution must be one of quantile, mixture"),
         ({"mixture_loss": "mse"}, "mixture_loss must be one of crps, unit_mass"),
+        ({"atom_probs": "sparsmax"}, "atom_probs must be one of softmax, sparsemax"),
         ({"agents": [TK92, {"policy": "tit-for-tat"}]}, "policy 'tit-for-tat' is unknown"),
         ({"agents": [TK92, {"policy": {"linear": -1}}]}, "linear needs a slope >= 0"),
         ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),
@@ -385,3 +386,36 @@ def test_cli_variant_choices_match_the_config():
     from cptmarl.training.config import VARIANTS as CONFIG_VARIANTS
 
     assert CLI_VARIANTS == CONFIG_VARIANTS
+
+
+def test_sparsemax_projects_onto_the_simplex_with_exact_zeros():
+    from cptmarl.agents.distributional import atom_probs, sparsemax
+
+    z = torch.tensor([[1.0, 0.0, -1.0], [0.5, 0.4, -1.0], [0.1, 0.1, 0.1]])
+    want = torch.tensor([[1.0, 0.0, 0.0], [0.55, 0.45, 0.0], [1 / 3, 1 / 3, 1 / 3]])
+    torch.testing.assert_close(sparsemax(z), want)
+    torch.testing.assert_close(atom_probs(z, "sparsemax"), want)
+    x = torch.randn(64, 8, generator=torch.Generator().manual_seed(0)) * 2
+    p = sparsemax(x)
+    assert (p >= 0).all() and torch.allclose(p.sum(-1), torch.ones(64))
+    assert (p == 0).any() and ((p > 0).sum(-1) >= 1).all()
+    # the Euclidean projection: no point of the simplex is nearer (checked against random ones)
+    other = torch.distributions.Dirichlet(torch.ones(8)).sample((64, 256))
+    near = (p - x).pow(2).sum(-1, keepdim=True)
+    assert (near <= (other - x.unsqueeze(1)).pow(2).sum(-1) + 1e-6).all()
+
+
+def test_sparsemax_gradient_is_the_projection_jacobian():
+    """On the support S: d p_i / d z_j = [i = j] - 1/|S|; zero off it."""
+    from cptmarl.agents.distributional import sparsemax
+
+    z = torch.tensor([0.5, 0.4, 0.35, -1.0], dtype=torch.float64, requires_grad=True)
+    jac = torch.autograd.functional.jacobian(sparsemax, z)
+    support = sparsemax(z).detach() > 0
+    k = int(support.sum())
+    want = torch.zeros(4, 4, dtype=torch.float64)
+    idx = support.nonzero().flatten()
+    for i in idx:
+        for j in idx:
+            want[i, j] = (1.0 if i == j else 0.0) - 1.0 / k
+    torch.testing.assert_close(jac, want)
