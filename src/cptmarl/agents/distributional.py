@@ -204,7 +204,7 @@ def mixture_unit_mass_surrogate(
     logits: torch.Tensor,
     target_locs: torch.Tensor,
     target_probs: torch.Tensor,
-    probs: str = "softmax",
+    kind: str = "softmax",
 ) -> torch.Tensor:
     """The ``unit_mass`` training rule of a mixture critic: ``[...]``, a surrogate whose
     gradient (not its value: log [`mixture_crps`][cptmarl.agents.distributional.mixture_crps]) is
@@ -223,10 +223,11 @@ def mixture_unit_mass_surrogate(
 
     Both are descent directions of the CRPS (their inner products with its gradient are
     ``sum_k p_k g_k^2`` and ``sum_k p_k (h_k - h_bar)^2 / s``, with ``h_bar = sum_k p_k h_k``),
-    and the fixed points with every ``p_k > 0`` are the CRPS's.
+    and the fixed points with every ``p_k > 0`` are the CRPS's. ``kind``: how the logits become
+    probabilities ([`atom_probs`][cptmarl.agents.distributional.atom_probs]).
     """
     with torch.no_grad():
-        p, z = atom_probs(logits, probs), locs.detach()
+        p, z = atom_probs(logits, kind), locs.detach()
         y, q = target_locs.detach(), target_probs.detach()
         to_target = z.unsqueeze(-1) - y.unsqueeze(-2)  # [..., K, K']
         to_self = z.unsqueeze(-1) - z.unsqueeze(-2)  # [..., K, K]

@@ -96,9 +96,9 @@ def _value(r, p, width: bool = False) -> str:
     if not np.isfinite(e.value):
         return NO_ESTIMATE_WORDS
     if not (np.isfinite(e.lo) and np.isfinite(e.hi)):
-        return f"{e.fmt().split(' [')[0]} {NO_CI_WORDS}"
-    text = p.estimate.fmt()
-    return f"{text}, width {_ci_width(p.estimate)}" if width else text
+        return f"{e.value:.3g} {NO_CI_WORDS}"  # as Estimate.fmt writes the value
+    text = e.fmt()
+    return f"{text}, width {_ci_width(e)}" if width else text
 
 
 def _effect(r) -> str:
