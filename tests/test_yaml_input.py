@@ -85,6 +85,13 @@ def test_cli_set_with_scientific_notation(tmp_path, capsys):
     assert printed["nu"] == -0.1
 
 
+def test_cli_set_takes_several_keys_after_one_flag(tmp_path, capsys):
+    argv = ["train", "--set", "lr_actor=3e-4", "buffer_size=1e5", "--set", "num_envs=32"]
+    assert main([*argv, "--out", str(tmp_path / "r"), "--print-config"]) == 0
+    printed = yamlio.loads(capsys.readouterr().out)
+    assert (printed["lr_actor"], printed["buffer_size"], printed["num_envs"]) == (3e-4, 1e5, 32)
+
+
 def test_presets_load_with_the_same_loader():
     from cptmarl.training import presets
 

@@ -63,10 +63,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--set",
         dest="overrides",
-        action="append",
+        action="extend",
+        nargs="+",
         default=[],
         metavar="KEY=VALUE",
-        help="override a config key (YAML value): lr_actor=3e-4, env_kwargs.n_bidders=3, "
+        help="override config keys (YAML values; several after one --set, or --set again): "
+        "lr_actor=3e-4, env_kwargs.n_bidders=3, "
         "agents[0].lam=2.5, agents[0:3].gamma=0.7, agents[*].ref=10 (the keys of sweep files; "
         "see docs/learner.md)",
     )
