@@ -20,11 +20,18 @@ action_search: 16
 # collapse to a bid that never wins, where every return is 0 (docs/learner.md)
 actor_warmup: 10
 iterations: 100
-num_envs: 64
+# 2048 episodes an iteration, every one kept: single seeds missed T2 by reading a flat optimum
+# through a critic fitted to too few of them; in the auction an episode costs far less than an
+# update, so the run's time barely moves (docs/learner.md, "Why single seeds fail")
+num_envs: 256
 steps_per_iteration: 8
 updates_per_iteration: 100
 batch_size: 256
-buffer_size: 50000
+buffer_size: 200000
+# the run's policy is the average of its actors' bids over the last 40% of the iterations: the
+# last actor wanders with its critic by 1-2% of v_max from one iteration to the next
+average_actor_from: 0.6
+average_actor_of: actions
 lr_actor: 3.0e-4
 lr_critic: 3.0e-4
 hidden: [256, 256]
