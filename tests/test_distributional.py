@@ -285,7 +285,7 @@ def test_checkpoint_policy_replays_the_source_actor(tmp_path):
         ({"n_atoms": 1}, "n_atoms must be an integer >= 2"),
         ({"distribution": "normal"}, "distribution must be one of quantile, mixture"),
         ({"mixture_loss": "mse"}, "mixture_loss must be one of crps, unit_mass"),
-        ({"atom_probs": "sparsmax"}, "atom_probs must be one of softmax, sparsemax"),
+        ({"atom_probs": "sparsmax"}, "atom_probs must be one of softmax, sparsemax, entmax15"),
         ({"agents": [TK92, {"policy": "tit-for-tat"}]}, "policy 'tit-for-tat' is unknown"),
         ({"agents": [TK92, {"policy": {"linear": -1}}]}, "linear needs a slope >= 0"),
         ({"agents": [TK92, {"policy": "bne", "lam": 2}]}, "takes only 'policy'"),
@@ -403,6 +403,29 @@ def test_sparsemax_projects_onto_the_simplex_with_exact_zeros():
     other = torch.distributions.Dirichlet(torch.ones(8)).sample((64, 256))
     near = (p - x).pow(2).sum(-1, keepdim=True)
     assert (near <= (other - x.unsqueeze(1)).pow(2).sum(-1) + 1e-6).all()
+
+
+def test_entmax15_sums_to_one_with_exact_zeros_and_finite_gradients():
+    """``tau`` against a bisection of ``sum relu(z - tau)**2 = 1``; a finite gradient everywhere
+    (the sqrt of a clamped 0 once gave NaN)."""
+    from cptmarl.agents.distributional import atom_probs, entmax15
+
+    z = (torch.randn(256, 8, generator=torch.Generator().manual_seed(1)) * 3).double()
+    p = entmax15(z)
+    lo, hi = z.min(-1).values - 1.0, z.max(-1).values
+    for _ in range(80):
+        mid = (lo + hi) / 2
+        over = (z - mid.unsqueeze(-1)).clamp(min=0).pow(2).sum(-1) > 1
+        lo, hi = torch.where(over, mid, lo), torch.where(over, hi, mid)
+    want = (z - lo.unsqueeze(-1)).clamp(min=0).pow(2)
+    torch.testing.assert_close(p, want, atol=1e-9, rtol=0)
+    assert (p == 0).any() and torch.allclose(p.sum(-1), torch.ones(256, dtype=z.dtype))
+    torch.testing.assert_close(atom_probs(z, "entmax15"), p)
+    # two equal logits far above the rest: 1/2 each, the rest exactly 0
+    torch.testing.assert_close(entmax15(torch.tensor([4.0, 4.0, 0.0])), torch.tensor([0.5, 0.5, 0]))
+    x = z.float().requires_grad_()
+    (entmax15(x) * torch.randn(256, 8, generator=torch.Generator().manual_seed(2))).sum().backward()
+    assert torch.isfinite(x.grad).all() and (x.grad != 0).any()
 
 
 def test_sparsemax_gradient_is_the_projection_jacobian():

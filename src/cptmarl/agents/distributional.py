@@ -143,7 +143,7 @@ def _pairwise_quantile_huber(
 
 def atom_probs(logits: torch.Tensor, kind: str = "softmax") -> torch.Tensor:
     """A mixture critic's atom probabilities ``[..., K]`` from its logits: their softmax over the
-    last dim, or their ``sparsemax`` (``kind``).
+    last dim, their ``sparsemax`` or their ``entmax15`` (``kind``).
 
     Written out because torch's CPU softmax over a short last dim (K = 8) costs about 3x these
     three kernels, and an update takes three. The subtracted max is a constant to autograd:
@@ -151,6 +151,8 @@ def atom_probs(logits: torch.Tensor, kind: str = "softmax") -> torch.Tensor:
     """
     if kind == "sparsemax":
         return sparsemax(logits)
+    if kind == "entmax15":
+        return entmax15(logits)
     e = (logits - logits.detach().amax(-1, keepdim=True)).exp()
     return e / e.sum(-1, keepdim=True)
 
@@ -172,6 +174,29 @@ def sparsemax(z: torch.Tensor) -> torch.Tensor:
     support = (1 + k * zs > cumulative).sum(-1, keepdim=True)  # the largest such k, >= 1
     tau = (cumulative.gather(-1, support - 1) - 1) / support
     return (z - tau).clamp(min=0)
+
+
+def entmax15(z: torch.Tensor) -> torch.Tensor:
+    """1.5-entmax of ``z`` ``[..., K]`` (Peters, Niculae and Martins, 2019): ``max(z - tau, 0)**2``
+    with ``tau`` such that the result sums to 1.
+
+    Between the softmax and [`sparsemax`][cptmarl.agents.distributional.sparsemax]: it has exact
+    zeros, but a probability leaves 0 quadratically in the logits, not linearly, so a small
+    probability that changes smoothly with the input (a rare win) is easier to fit than with
+    sparsemax. ``tau`` over the top ``k`` sorted entries solves ``sum (z_i - tau)**2 = 1``:
+    ``tau = mean - sqrt(1/k - (mean(z**2) - mean**2))``; the support is the largest ``k`` whose
+    ``tau`` lies below its ``k``-th entry.
+    """
+    zs = z.sort(-1, descending=True).values
+    k = torch.arange(1, z.shape[-1] + 1, device=z.device, dtype=z.dtype)
+    mean = zs.cumsum(-1) / k
+    mean_sq = (zs * zs).cumsum(-1) / k
+    # clamped above 0, not at it: the sqrt's gradient at the rows off the support must be finite
+    # (0 * inf would be NaN), and the support's own row is positive anyway
+    delta = (1.0 / k - (mean_sq - mean * mean)).clamp(min=1e-12)
+    tau = mean - delta.sqrt()
+    support = (tau <= zs).sum(-1, keepdim=True)
+    return (z - tau.gather(-1, support - 1)).clamp(min=0) ** 2
 
 
 def mixture_crps(
