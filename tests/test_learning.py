@@ -146,11 +146,11 @@ def test_cpt_bidder_learns_its_best_response_not_bayes_nash(tmp_path):
     """T2 with the preset's budget on two of its five seeds (about 4 minutes: marked slow).
 
     One TK92 bidder (distributional variant, mixture critic, its policy the average of its
-    actions over the second half) against one Bayes-Nash bidder: the CPT best response lies
-    1.4-6.1 below v/2 on v in [10, 60]. Measured over seeds 0-4 with this config (the theory
-    reproduction, docs/theory-checks/): mean |bid - BR| 1.01, 0.70, 0.36, 1.24, 1.01; mean
-    |bid - v/2| 3.7-4.8. Margin: T2's own tolerance, every seed within T2_BR_MARGIN (1.5) of
-    the best response, and closer to it than to Bayes-Nash.
+    bids over the last 40% of the run) against one Bayes-Nash bidder: the CPT best response
+    lies 1.4-6.1 below v/2 on v in [10, 60]. Measured with this config on 20 fresh seeds, 10-29
+    (docs/theory-checks/seeds-10-29/tail-average/): mean |bid - BR| 0.39-1.43, none outside.
+    Margin: T2's own tolerance, every seed within T2_BR_MARGIN (1.5) of the best response, and
+    closer to it than to Bayes-Nash.
     """
     seeds = [0, 1]
     run = _train_theory(tmp_path, "theory-br-cpt", seeds)
@@ -196,9 +196,10 @@ def test_no_six_bidder_seed_collapses(six_bidder_run):
     a bid of 1.8 at every value, which never wins against five Bayes-Nash bidders (52-55% of
     v_max from the best response; docs/learner.md, "Why single seeds fail"). The checked range
     [65, 90] is where the best response wins with probability >= 5%, so every seed's bid there
-    must win with some probability. Measured on seeds 30-34: the least win probability of a
-    seed's bids was 0.044 (seed 31), 0.064-0.081 for the others; none of 20 seeds 10-29
-    collapsed either (docs/theory-checks/seeds-10-29/).
+    must win with some probability. Measured with the preset as committed: the least win
+    probability of a seed's bids was 0.060-0.076 on seeds 30-34 and 0.045-0.123 on seeds 10-29,
+    where seed 21 collapsed after the critic-only start and was back by iteration 50
+    (docs/theory-checks/seeds-10-29/).
     """
     from cptmarl.reproduction import stats
     from cptmarl.reproduction import theory_checks as tc
@@ -213,8 +214,8 @@ def test_no_six_bidder_seed_collapses(six_bidder_run):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 43 is open: single seeds miss T2's 1.5% (seeds 30-34: 2.04, 4.82, 0.63, 0.97, "
-    "1.50% of v_max); the flat optimum is read through a noisy critic (docs/learner.md)",
+    reason="issue 43 is open: single six-bidder seeds miss T2's 1.5% (seeds 30-34: 1.21, 2.20, "
+    "1.59, 0.92, 0.76% of v_max; 4 of 20 seeds 10-29); docs/learner.md, 'The flat optimum'",
 )
 def test_every_six_bidder_seed_lands(six_bidder_run):
     """Issue 43's target: every seed within T2's per-seed tolerance. Strict: when the learner
