@@ -472,7 +472,8 @@ def test_parallel_jobs_real_pipeline_tiny(tmp_path):
 
 def test_theory_presets_keep_their_budgets_under_a_profile():
     m = rp.run_mapping("theory-br-cpt", "quick", 2)
-    assert m["iterations"] == 20 and m["num_envs"] == 64  # "all" of quick does not apply
+    # "all" of quick (8 envs) does not apply: the preset's own 256 stay
+    assert m["iterations"] == 20 and m["num_envs"] == 256
     assert m["hidden"] == [128, 128]
     # an override for one preset by its name, applied after its kind's
     assert rp.run_mapping("theory-fourfold", "quick", 2)["hidden"] == [64, 64]
