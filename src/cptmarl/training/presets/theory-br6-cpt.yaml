@@ -29,7 +29,8 @@ updates_per_iteration: 100
 batch_size: 256
 buffer_size: 200000
 # the run's policy is the average of its actors' bids over the last 40% of the iterations: the
-# last actor wanders with its critic by 1-2% of v_max from one iteration to the next
+# last actor wanders with its critic by a point or more of v_max between policies saved ten
+# iterations apart
 average_actor_from: 0.6
 average_actor_of: actions
 lr_actor: 3.0e-4
