@@ -181,9 +181,10 @@ def entmax15(z: torch.Tensor) -> torch.Tensor:
     with ``tau`` such that the result sums to 1.
 
     Between the softmax and [`sparsemax`][cptmarl.agents.distributional.sparsemax]: it has exact
-    zeros, but a probability leaves 0 quadratically in the logits, not linearly, so a small
-    probability that changes smoothly with the input (a rare win) is easier to fit than with
-    sparsemax. ``tau`` over the top ``k`` sorted entries solves ``sum (z_i - tau)**2 = 1``:
+    zeros, but a probability leaves 0 quadratically in the logits, not linearly, which was meant
+    to make a small probability that changes smoothly with the input (a rare win) easier to
+    fit. Measured on T2 it still underestimates rare wins (docs/learner.md). ``tau`` over the
+    top ``k`` sorted entries solves ``sum (z_i - tau)**2 = 1``:
     ``tau = mean - sqrt(1/k - (mean(z**2) - mean**2))``; the support is the largest ``k`` whose
     ``tau`` lies below its ``k``-th entry.
     """
