@@ -142,14 +142,19 @@ PROFILES: dict[str, dict[str, Any]] = {
                 # the presets' critic-only start, 10% of the run as there (10 of 100)
                 "actor_warmup": 2,
             },
-            # one theory check that holds in the demo: T5 at 75 iterations x 40 updates x batch
-            # 128 (seeds 0-2: 1.30% [1.09, 1.42] of v_max from the best response, tolerance 2%,
-            # 3.7 above v/2; at batch 256 0.71%, at 0.7x this one's cost); 60 x 30, 75 x 25 and
-            # hidden 64-64 missed (3.6%, 4.0%, 3.8%), and T2 at 60 x 50 (1.74% [1.23, 2.55])
+            # one theory check that holds in the demo on every seed with a margin (each seed
+            # at most 0.8x the tolerance): T5 at 75 iterations x 40 updates x batch 128 from 32
+            # envs, its preset's 64 halved. Per seed, % of v_max from the best response
+            # (tolerance 2%): seeds 0-2 0.59, 0.64, 1.06 and 3-5 1.26, 1.41, 1.49; with 64 envs
+            # 1.21, 1.37, 1.89 and 0.89, 0.97, 2.37. Missed: 60 x 40 from 32 envs (2.95), 60 x
+            # 30 x batch 256 (4.24), 100 x 30 (2.19), 90 x 40 (1.87); 75 x 40 x 256 (1.30) cost
+            # 1.2x. No second check fits the 3 minutes (docs/reproduction.md, "The quick
+            # profile")
             "theory-br-cpt-ref10": {
                 "iterations": 75,
                 "updates_per_iteration": 40,
                 "batch_size": 128,
+                "num_envs": 32,
                 "actor_warmup": 8,
             },
             # the lottery agents' own width (the 128 above is for the bidders)
