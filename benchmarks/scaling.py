@@ -18,6 +18,10 @@ writes a file only with ``--out``):
   Bayes-Nash bidders.
 - ``layouts``: one Spread update at N agents per critic layout, and where its time goes (torch's
   profiler, self CPU time by operator).
+- ``floors``: an update's FLOPs at N agents (torch's FLOP counter), the least time 100 of them
+  take at the cores' float32 GEMM roof, and what 8x BenchMARL per seed-iteration asks, from
+  the peers call's ``results/peers-scaling.md`` (run that first; ``--floor-threads``, default 2,
+  as its best setting).
 
 Training parts are timed from their metrics rows (``wall_s`` and ``updates_per_s`` of the
 iterations after the first, which holds the first update's one-off costs). Eager updates,
@@ -42,7 +46,7 @@ import torch
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from harness import best_of, cpu_model, write_results  # noqa: E402
+from harness import best_of, calls_for, cpu_model, write_results  # noqa: E402
 
 from cptmarl.agents.replay import ReplayBuffer  # noqa: E402
 from cptmarl.training.config import load_config  # noqa: E402
@@ -324,6 +328,111 @@ def layouts(args) -> list[str]:
     return times + shares
 
 
+#: the layouts a user of that many agents would pick (benchmarks/results/peers-scaling.md):
+#: the paper's critic at 3, the cheapest layout from 6 on
+FLOOR_LAYOUTS = {3: "default", 6: "shared_pooled", 12: "shared_pooled", 24: "shared_pooled"}
+#: GEMMs ``[m, k] @ [k, n]`` whose best rate is taken as the cores' roof: the Spread updates'
+#: own shapes (rows x 128 hidden units, agents x batch 128 rows) and a large square one
+ROOF_SHAPES = ((128, 128, 128), (768, 128, 128), (1536, 128, 128), (3072, 128, 128), (2048,) * 3)
+
+
+def update_flops(n_agents: int, layout: str) -> float:
+    """Floating-point operations of one eager Spread update of one seed (batch 128, hidden
+    128-128, ``maddpg``), counted by ``torch.utils.flop_counter`` (matmuls: 2 per
+    multiply-add)."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    config = load_config(
+        dict(
+            env="spread",
+            env_kwargs={"n_agents": n_agents, "reward": "distance"},
+            variant="maddpg",
+            iterations=1,
+            num_envs=10,
+            steps_per_iteration=100,
+            updates_per_iteration=1,
+            batch_size=128,
+            buffer_size=10_000,
+            hidden=[128, 128],
+            critic_layout=layout,
+            compile=False,
+            seeds=[0],
+        )
+    )
+    trainer = Trainer(config)
+    trainer.run_iteration()
+    batch = next(iter(trainer.buffer.sample_batches(1, 128, trainer.replay_gens)))
+    with FlopCounterMode(display=False) as counter:
+        trainer.setup.learner.update(batch)
+    return float(counter.get_total_flops())
+
+
+def gemm_roof(threads: int) -> tuple[float, tuple[int, int, int]]:
+    """The best rate (FLOP/s) of float32 GEMMs at ``threads`` torch threads over
+    ``ROOF_SHAPES``, and its shape: best of 5 rounds of about 0.2 s each."""
+    torch.set_num_threads(threads)
+    best = (0.0, ROOF_SHAPES[0])
+    for m, k, n in ROOF_SHAPES:
+        a, b = torch.randn(m, k), torch.randn(k, n)
+        calls = calls_for(lambda a=a, b=b: a @ b, 0.2)
+        seconds = best_of(lambda a=a, b=b: a @ b, calls, rounds=5)
+        best = max(best, (2.0 * m * k * n / seconds, (m, k, n)))
+    torch.set_num_threads(1)
+    return best
+
+
+def floors(args) -> list[str]:
+    """Per N: the FLOPs of an update, the least time 100 of them can take at the GEMM roof, and
+    what 8x BenchMARL per seed-iteration asks of the update, from the peers call's table."""
+    from peers import best_totals  # a sibling script (this folder is on sys.path)
+
+    roof, shape = gemm_roof(args.floor_threads)
+    sections = {}
+    if args.peers.is_file():
+        for part in args.peers.read_text().split("\n## ")[1:]:
+            head = part.splitlines()[0]  # "N agents, cptmarl with `critic_layout: L`"
+            sections[int(head.split()[0])] = (head.split("`critic_layout: ")[1].rstrip("`"), part)
+    lines = [
+        "## What 8x BenchMARL per seed-iteration asks of the update",
+        "",
+        "Command: `python benchmarks/scaling.py floors --out benchmarks/results/scaling.md`, "
+        f"after the peers call of [peers-scaling.md](peers-scaling.md). {args.floor_threads} "
+        f"torch threads, as that call's best setting: the cores' float32 GEMM roof is "
+        f"{roof / 1e9:.0f} GFLOP/s (the best of {len(ROOF_SHAPES)} shapes, here "
+        f"{'x'.join(map(str, shape))}). An update's FLOPs are counted by "
+        "`torch.utils.flop_counter` on one eager update of one seed (Spread, batch 128, hidden "
+        "128-128): they are the work, whichever way it is scheduled. The floor is 100 such "
+        'updates at the roof, per seed; "needs" is BenchMARL\'s best second per iteration over '
+        "8, less cptmarl's own collection per seed; the last column is the roof's share the "
+        "whole update would have to run at (above 100%: no float32 implementation of that work "
+        "on these cores meets it).",
+        "",
+        "| agents | critic_layout | MFLOP per seed-update | floor: s per seed-iteration "
+        "| cptmarl now (5 stacked, per seed) | 8x BenchMARL needs | roof share needed |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for n in args.floor_agents:
+        layout = sections.get(n, (FLOOR_LAYOUTS.get(n, "shared_pooled"),))[0]
+        flops = update_flops(n, layout)
+        floor = 100 * flops / roof
+        cells = ["–", "–", "–"]
+        if n in sections:
+            table = sections[n][1]
+            best = best_totals(table)
+            collect = min(
+                float(line.split("|")[2]) for line in table.splitlines() if "| cptmarl5_" in line
+            )
+            if "cptmarl5" in best and "benchmarl" in best:
+                needs = best["benchmarl"] / 8 - collect / 5
+                share = f"{100 * floor / needs:.0f}%" if needs > 0 else "over 100%"
+                cells = [f"{best['cptmarl5'] / 5:.3f}", f"{needs:.3f}", share]
+        lines.append(
+            f"| {n} | `{layout}` | {flops / 1e6:.0f} | {floor:.3f} | " + " | ".join(cells) + " |"
+        )
+        print(lines[-1], flush=True)
+    return lines
+
+
 PARTS = {
     "memory": memory,
     "replay": replay,
@@ -331,6 +440,7 @@ PARTS = {
     "seeds": seeds,
     "best-response": best_response,
     "layouts": layouts,
+    "floors": floors,
 }
 
 
@@ -347,7 +457,16 @@ def main() -> None:
     ap.add_argument("--layout-updates", type=int, default=5)
     ap.add_argument("--memory-iterations", type=int, default=20)
     ap.add_argument("--replay-rows", type=int, default=20_000)
-    ap.add_argument("--out", type=Path, default=None, help="default: results/scaling.md (all)")
+    ap.add_argument("--floor-agents", type=int, nargs="+", default=[3, 6, 12, 24])
+    ap.add_argument("--floor-threads", type=int, default=2, help="floors: torch threads")
+    ap.add_argument("--peers", type=Path, default=HERE / "results" / "peers-scaling.md")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="default: results/scaling.md (all); with one part, its section of --out is "
+        "replaced (or added) and the others kept",
+    )
     args = ap.parse_args()
     torch.set_num_threads(1)
     parts = list(PARTS) if args.part == "all" else [args.part]
@@ -367,9 +486,23 @@ def main() -> None:
     out = args.out or (HERE / "results" / "scaling.md" if args.part == "all" else None)
     if out is None:
         print("\n".join(lines))
-    else:
-        write_results(out, lines, echo=False)
-        print(f"written to {out}")
+        return
+    if args.part != "all" and out.is_file():  # one part: its section replaced, the rest kept
+        lines = replace_section(out.read_text().splitlines(), lines[lines.index("") + 1 :])
+    write_results(out, lines, echo=False)
+    print(f"written to {out}")
+
+
+def replace_section(old: list[str], section: list[str]) -> list[str]:
+    """``old`` (a results file's lines) with the ``## `` section titled as ``section``'s first
+    line replaced by ``section``, or ``section`` appended where there is none."""
+    starts = [i for i, line in enumerate(old) if line.startswith("## ")]
+    for i in starts:
+        if old[i] == section[0]:
+            end = next((j for j in starts if j > i), len(old))
+            tail = old[end:]
+            return [*old[:i], *section, *([""] if tail else []), *tail]
+    return [*old, "", *section]
 
 
 if __name__ == "__main__":

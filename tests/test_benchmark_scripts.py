@@ -249,6 +249,39 @@ def test_scaling_replay_part_times_every_agent_count(tmp_path):
     assert len(rows) == 2 and all(float(r.split("|")[2]) > 0 for r in rows)
 
 
+def test_scaling_one_part_replaces_its_own_section_and_keeps_the_others():
+    scaling = _benchmark("scaling")
+    old = ["# title", "", "## A", "a1", "", "## B", "b1", "", "## C", "c1"]
+    assert scaling.replace_section(old, ["## B", "new"]) == [
+        *["# title", "", "## A", "a1", "", "## B", "new", "", "## C", "c1"]
+    ]
+    assert scaling.replace_section(old, ["## C", "c2"])[-2:] == ["## C", "c2"]
+    assert scaling.replace_section(old, ["## D", "d"])[-3:] == ["", "## D", "d"]
+
+
+def test_scaling_floors_part_reads_the_peers_table(tmp_path):
+    """The floors part counts an update's FLOPs and sets them against a peers table: 8x a
+    BenchMARL of 8 s per iteration gives 1 s per seed-iteration, less cptmarl's collection."""
+    peers = tmp_path / "peers-scaling.md"
+    peers.write_text(
+        "# cptmarl vs peers\n\n## 2 agents, cptmarl with `critic_layout: default`\n\n"
+        "| run | collect s/iter | train s/iter | total s/iter |\n|---|---|---|---|\n"
+        "| benchmarl_t2_r1 | 1.0 | 7.0 | 8.0 |\n| cptmarl_t2_r1 | 0.1 | 0.4 | 0.5 |\n"
+        "| cptmarl5_t2_r1 | 0.5 | 2.0 | 2.5 |\n"
+    )
+    out = tmp_path / "scaling.md"
+    out.write_text("# Scaling\n\n## Other part\n\nkept\n")
+    cmd = [sys.executable, str(ROOT / "benchmarks" / "scaling.py"), "floors", "--peers"]
+    cmd += [str(peers), "--floor-agents", "2", "--floor-threads", "1", "--out", str(out)]
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    text = out.read_text()
+    assert "## Other part" in text and "kept" in text
+    row = next(line for line in text.splitlines() if line.startswith("| 2 |")).split("|")
+    flops, floor, now, needs = (float(row[k]) for k in (3, 4, 5, 6))
+    assert flops > 0 and floor > 0 and now == 0.5 and needs == pytest.approx(0.9)
+
+
 def test_every_benchmark_is_listed_and_every_results_file_has_a_writer():
     """benchmarks/README.md names every script, and every file in results/ is written by a
     script that make bench runs or is a record the README names."""
