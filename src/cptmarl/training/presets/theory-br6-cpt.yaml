@@ -19,10 +19,15 @@ action_search: 16
 # the actor waits 10 iterations for an informed critic: one that follows an untrained critic can
 # collapse to a bid that never wins, where every return is 0 (docs/learner.md)
 actor_warmup: 10
-iterations: 100
-# 2048 episodes an iteration, every one kept: single seeds missed T2 by reading a flat optimum
-# through a critic fitted to too few of them; in the auction an episode costs far less than an
-# update, so the run's time barely moves (docs/learner.md, "Why single seeds fail")
+# 150 iterations, not theory-br-cpt's 100: with six bidders a win is rare, and at 100 seeds still
+# converging when the average began (and one that collapsed early and came back) kept their
+# earlier bids: 4 of 20 fresh seeds outside T2 at 100, 1 of 20 (1.52%) at 150
+# (docs/theory-checks/seeds-10-29, "Six bidders: 150 iterations")
+iterations: 150
+# 2048 episodes an iteration, the last 200,000 kept (about 98 iterations): single seeds missed T2
+# by reading a flat optimum through a critic fitted to too few of them; in the auction an episode
+# costs far less than an update, so the run's time barely moves (docs/learner.md, "Why single
+# seeds fail")
 num_envs: 256
 steps_per_iteration: 8
 updates_per_iteration: 100
