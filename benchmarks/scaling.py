@@ -382,9 +382,9 @@ def gemm_roof(threads: int) -> tuple[float, tuple[int, int, int]]:
 
 
 def floors(args) -> list[str]:
-    """Per N: the FLOPs of an update, the least time 100 of them can take at the GEMM roof, and
-    what 8x BenchMARL per seed-iteration asks of the update, from the peers call's table."""
-    from peers import best_totals  # a sibling script (this folder is on sys.path)
+    """The peers call's ratios per N, then per N the FLOPs of an update, the least time 100 of
+    them can take at the GEMM roof, and what 8x BenchMARL per seed-iteration asks of them."""
+    from peers import PEERS, best_totals, ratios  # a sibling script (this folder is on sys.path)
 
     roof, shape = gemm_roof(args.floor_threads)
     sections = {}
@@ -393,19 +393,38 @@ def floors(args) -> list[str]:
             head = part.splitlines()[0]  # "N agents, cptmarl with `critic_layout: L`"
             sections[int(head.split()[0])] = (head.split("`critic_layout: ")[1].rstrip("`"), part)
     lines = [
-        "## What 8x BenchMARL per seed-iteration asks of the update",
+        "## Against the peers at every N, and what 8x BenchMARL per seed-iteration asks",
         "",
-        "Command: `python benchmarks/scaling.py floors --out benchmarks/results/scaling.md`, "
-        f"after the peers call of [peers-scaling.md](peers-scaling.md). {args.floor_threads} "
-        f"torch threads, as that call's best setting: the cores' float32 GEMM roof is "
-        f"{roof / 1e9:.0f} GFLOP/s (the best of {len(ROOF_SHAPES)} shapes, here "
-        f"{'x'.join(map(str, shape))}). An update's FLOPs are counted by "
-        "`torch.utils.flop_counter` on one eager update of one seed (Spread, batch 128, hidden "
-        "128-128): they are the work, whichever way it is scheduled. The floor is 100 such "
-        'updates at the roof, per seed; "needs" is BenchMARL\'s best second per iteration over '
-        "8, less cptmarl's own collection per seed; the last column is the roof's share the "
-        "whole update would have to run at (above 100%: no float32 implementation of that work "
-        "on these cores meets it).",
+        f"Command: `python benchmarks/scaling.py floors --out benchmarks/results/scaling.md`, "
+        f"after the one peers call of [{args.peers.name}]({args.peers.name}) (its command, "
+        "machine and rounds are there). Seconds per iteration, each system's best round; cptmarl "
+        "with the critic layout named (a user's pick at that N: the paper's critic at 3, the "
+        "cheapest from 6 on; the peers always train one critic per agent on every agent's "
+        "observation and action, so only `default` is the same work).",
+        "",
+        "| agents | critic_layout | cptmarl | cptmarl, 5 stacked seeds | TorchRL tutorial "
+        "| BenchMARL | per iteration (TorchRL / BenchMARL) | per seed-iteration |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for n, (layout, table) in sections.items():
+        best, r = best_totals(table), ratios(best_totals(table))
+        cells = [f"{best[k]:.3f}" if k in best else "–" for k in ("cptmarl", "cptmarl5", *PEERS)]
+        pair = [
+            " / ".join(f"{r[p + x]:.2f}x" if p + x in r else "–" for p in PEERS)
+            for x in ("", " x5")
+        ]
+        lines.append(f"| {n} | `{layout}` | " + " | ".join(cells + pair) + " |")
+    lines += [
+        "",
+        f"What the 8x asks, at {args.floor_threads} torch threads (that call's best setting): "
+        f"the cores' float32 GEMM roof is {roof / 1e9:.0f} GFLOP/s (the best of "
+        f"{len(ROOF_SHAPES)} shapes, here {'x'.join(map(str, shape))}). An update's FLOPs are "
+        "counted by `torch.utils.flop_counter` on one eager update of one seed (Spread, batch "
+        "128, hidden 128-128): they are the work, whichever way it is scheduled. The floor is "
+        '100 such updates at the roof, per seed; "needs" is BenchMARL\'s best second per '
+        "iteration over 8, less cptmarl's own collection per seed; the last column is the "
+        "roof's share the whole update would have to run at to meet it (above 100%: no float32 "
+        "implementation of that work on these cores can).",
         "",
         "| agents | critic_layout | MFLOP per seed-update | floor: s per seed-iteration "
         "| cptmarl now (5 stacked, per seed) | 8x BenchMARL needs | roof share needed |",

@@ -277,7 +277,11 @@ def test_scaling_floors_part_reads_the_peers_table(tmp_path):
     assert done.returncode == 0, done.stderr
     text = out.read_text()
     assert "## Other part" in text and "kept" in text
-    row = next(line for line in text.splitlines() if line.startswith("| 2 |")).split("|")
+    peers_row, floor_row = (line for line in text.splitlines() if line.startswith("| 2 |"))
+    assert [c.strip() for c in peers_row.split("|")[3:9]] == [
+        *["0.500", "2.500", "–", "8.000", "– / 16.00x", "– / 16.00x"]
+    ]
+    row = floor_row.split("|")
     flops, floor, now, needs = (float(row[k]) for k in (3, 4, 5, 6))
     assert flops > 0 and floor > 0 and now == 0.5 and needs == pytest.approx(0.9)
 
