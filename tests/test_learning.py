@@ -184,7 +184,7 @@ def test_two_cpt_bidders_learn_the_symmetric_cpt_equilibrium(tmp_path):
 
 @pytest.fixture(scope="module")
 def six_bidder_run(tmp_path_factory):
-    """``theory-br6-cpt`` on five fresh seeds, 30-34 (about 5 minutes)."""
+    """``theory-br6-cpt`` on five fresh seeds, 30-34 (about 7 minutes)."""
     return _train_theory(tmp_path_factory.mktemp("br6"), "theory-br6-cpt", [30, 31, 32, 33, 34])
 
 
@@ -212,13 +212,10 @@ def test_no_six_bidder_seed_collapses(six_bidder_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 43 is open: single six-bidder seeds miss T2's 1.5% (seeds 30-34: 1.21, 2.20, "
-    "1.59, 0.92, 0.76% of v_max; 4 of 20 seeds 10-29); docs/learner.md, 'The flat optimum'",
-)
 def test_every_six_bidder_seed_lands(six_bidder_run):
-    """Issue 43's target: every seed within T2's per-seed tolerance. Strict: when the learner
-    meets it, this test fails as XPASS and the mark must go."""
+    """Issue 43's target: every seed within T2's per-seed tolerance. Passes since the preset
+    trains 150 iterations (it was a strict xfail at 100: seeds 30-34 at 1.21, 2.20, 1.59, 0.92
+    and 0.76% of v_max); on seeds 10-29 one seed of 20 misses, by 0.02 (seed 10, 1.52%;
+    docs/theory-checks/seeds-10-29, "Six bidders: 150 iterations")."""
     to_br, _ = _theory_distance(six_bidder_run, "theory-br6-cpt")["bidder_0"]
     assert (to_br <= T2_BR_MARGIN).all(), to_br
