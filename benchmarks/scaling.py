@@ -263,6 +263,31 @@ PROFILE_GROUPS = {
 }
 
 
+def spread_trainer(n_agents: int, layout: str) -> Trainer:
+    """A one-seed Spread trainer (distance reward, ``maddpg``, batch 128, hidden 128-128, eager)
+    after one iteration, which filled its buffer and ran the first update."""
+    config = load_config(
+        dict(
+            env="spread",
+            env_kwargs={"n_agents": n_agents, "reward": "distance"},
+            variant="maddpg",
+            iterations=1,
+            num_envs=10,
+            steps_per_iteration=100,
+            updates_per_iteration=1,
+            batch_size=128,
+            buffer_size=10_000,
+            hidden=[128, 128],
+            critic_layout=layout,
+            compile=False,
+            seeds=[0],
+        )
+    )
+    trainer = Trainer(config)
+    trainer.run_iteration()
+    return trainer
+
+
 def layouts(args) -> list[str]:
     from torch.profiler import ProfilerActivity, profile
 
@@ -286,24 +311,7 @@ def layouts(args) -> list[str]:
     ]
     for n in args.agents:
         for layout in CRITIC_LAYOUTS:
-            config = load_config(
-                dict(
-                    env="spread",
-                    env_kwargs={"n_agents": n, "reward": "distance"},
-                    variant="maddpg",
-                    iterations=1,
-                    num_envs=10,
-                    steps_per_iteration=100,
-                    updates_per_iteration=1,
-                    batch_size=128,
-                    buffer_size=10_000,
-                    critic_layout=layout,
-                    compile=False,
-                    seeds=[0],
-                )
-            )
-            trainer = Trainer(config)
-            trainer.run_iteration()  # fills the buffer, runs the first updates
+            trainer = spread_trainer(n, layout)
             learner = trainer.setup.learner
             batches = list(
                 trainer.buffer.sample_batches(args.layout_updates, 128, trainer.replay_gens)
@@ -342,25 +350,7 @@ def update_flops(n_agents: int, layout: str) -> float:
     multiply-add)."""
     from torch.utils.flop_counter import FlopCounterMode
 
-    config = load_config(
-        dict(
-            env="spread",
-            env_kwargs={"n_agents": n_agents, "reward": "distance"},
-            variant="maddpg",
-            iterations=1,
-            num_envs=10,
-            steps_per_iteration=100,
-            updates_per_iteration=1,
-            batch_size=128,
-            buffer_size=10_000,
-            hidden=[128, 128],
-            critic_layout=layout,
-            compile=False,
-            seeds=[0],
-        )
-    )
-    trainer = Trainer(config)
-    trainer.run_iteration()
+    trainer = spread_trainer(n_agents, layout)
     batch = next(iter(trainer.buffer.sample_batches(1, 128, trainer.replay_gens)))
     with FlopCounterMode(display=False) as counter:
         trainer.setup.learner.update(batch)
