@@ -397,7 +397,8 @@ def floors(args) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for n, (layout, table) in sections.items():
-        best, r = best_totals(table), ratios(best_totals(table))
+        best = best_totals(table)
+        r = ratios(best)
         cells = [f"{best[k]:.3f}" if k in best else "–" for k in ("cptmarl", "cptmarl5", *PEERS)]
         pair = [
             " / ".join(f"{r[p + x]:.2f}x" if p + x in r else "–" for p in PEERS)
@@ -421,7 +422,7 @@ def floors(args) -> list[str]:
         "| --- | --- | --- | --- | --- | --- | --- |",
     ]
     for n in args.floor_agents:
-        layout = sections.get(n, (FLOOR_LAYOUTS.get(n, "shared_pooled"),))[0]
+        layout = sections[n][0] if n in sections else FLOOR_LAYOUTS.get(n, "shared_pooled")
         flops = update_flops(n, layout)
         floor = 100 * flops / roof
         cells = ["–", "–", "–"]

@@ -196,10 +196,10 @@ def test_no_six_bidder_seed_collapses(six_bidder_run):
     a bid of 1.8 at every value, which never wins against five Bayes-Nash bidders (52-55% of
     v_max from the best response; docs/learner.md, "Why single seeds fail"). The checked range
     [65, 90] is where the best response wins with probability >= 5%, so every seed's bid there
-    must win with some probability. Measured with the preset as committed: the least win
-    probability of a seed's bids was 0.060-0.076 on seeds 30-34 and 0.045-0.123 on seeds 10-29,
-    where seed 21 collapsed after the critic-only start and was back by iteration 50
-    (docs/theory-checks/seeds-10-29/).
+    must win with some probability. The least win probability of a seed's bids: at 150
+    iterations (the preset now) 0.052-0.076 on seeds 10-29; at 100, 0.060-0.076 on seeds 30-34
+    and 0.045-0.123 on seeds 10-29, where seed 21 collapsed after the critic-only start and was
+    back by iteration 50 (docs/theory-checks/seeds-10-29/).
     """
     from cptmarl.reproduction import stats
     from cptmarl.reproduction import theory_checks as tc
