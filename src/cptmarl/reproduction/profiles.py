@@ -144,8 +144,9 @@ PROFILES: dict[str, dict[str, Any]] = {
             },
             # one theory check that holds in the demo on every seed with a margin (each seed
             # at most 0.8x the tolerance): T5 at 75 iterations x 40 updates x batch 128 from 32
-            # envs, its preset's 64 halved. Per seed, % of v_max from the best response
-            # (tolerance 2%): seeds 0-2 0.59, 0.64, 1.06 and 3-5 1.26, 1.41, 1.49; with 64 envs
+            # envs (the preset had 64 when this was chosen; it has 256 now). Per seed, % of
+            # v_max from the best response (tolerance 2%): seeds 0-2 0.59, 0.64, 1.06 and 3-5
+            # 1.26, 1.41, 1.49; with 64 envs
             # 1.21, 1.37, 1.89 and 0.89, 0.97, 2.37. Missed: 60 x 40 from 32 envs (2.95), 60 x
             # 30 x batch 256 (4.24), 100 x 30 (2.19), 90 x 40 (1.87); 75 x 40 x 256 (1.30) cost
             # 1.2x. No second check fits the 3 minutes (docs/reproduction.md, "The quick
@@ -156,6 +157,8 @@ PROFILES: dict[str, dict[str, Any]] = {
                 "batch_size": 128,
                 "num_envs": 32,
                 "actor_warmup": 8,
+                # the second half averaged, as measured above (the preset now averages 40%)
+                "average_actor_from": 0.5,
             },
             # the lottery agents' own width (the 128 above is for the bidders)
             "theory-fourfold": {"hidden": [64, 64], "actor_warmup": 4},  # its preset's 20%

@@ -5,7 +5,7 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig8 (ours)
   source: cptmarl theory check T5; the theoretical curve is computed by cptmarl.theory
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), critic on own value and bid; 2 bidders so every value wins often enough to identify its bid; the policy is a network fitted to the actor''s actions over iterations 50-99 (average_actor_from: 0.5, average_actor_of: actions), chosen on seeds 0-9 and checked on seeds 10-14'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: distributional variant with a mixture critic (8 weighted atoms, CRPS), critic on own value and bid; 2 bidders so every value wins often enough to identify its bid; 2048 episodes an iteration and the policy a network fitted to the actor''s actions over iterations 60-99 (average_actor_from: 0.6, average_actor_of: actions), theory-br-cpt''s rule, checked on seeds 10-29 (the second half averaged from 64 envs had been chosen on seeds 0-9)'}
 env: auction
 env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
 variant: distributional
@@ -20,15 +20,17 @@ action_search: 16
 # collapse to a bid that never wins, where every return is 0 (docs/learner.md)
 actor_warmup: 10
 iterations: 100
-# the run's policy is the average of the actor's actions over the second half: closer to the
-# best response than the last actor on seeds 0-4 and 5-9 (docs/theory-checks/README.md, T5)
-average_actor_from: 0.5
+# theory-br-cpt's rule: 2048 episodes an iteration, the last 200,000 kept, and the run's policy
+# the average of its actor's bids over the last 40% of the iterations (the second half before).
+# With 64 envs, 3 of 20 fresh seeds missed T5 (up to 2.46%); with the rule none did
+# (0.19-1.67%; docs/theory-checks/seeds-10-29, "The T2 rule on T1', T3 and T5")
+average_actor_from: 0.6
 average_actor_of: actions
-num_envs: 64
+num_envs: 256
 steps_per_iteration: 8
 updates_per_iteration: 100
 batch_size: 256
-buffer_size: 50000
+buffer_size: 200000
 lr_actor: 3.0e-4
 lr_critic: 3.0e-4
 hidden: [256, 256]

@@ -20,11 +20,17 @@ action_search: 16
 # collapse to a bid that never wins, where every return is 0 (docs/learner.md)
 actor_warmup: 10
 iterations: 100
-num_envs: 64
+# theory-br-cpt's rule: 2048 episodes an iteration, the last 200,000 kept, and the run's policy
+# the average of its actor's bids over the last 40% of the iterations. With 64 envs and the last
+# actor, 5 of 20 fresh seeds missed T1' (up to 2.16%); with the rule none did (0.40-1.01%;
+# docs/theory-checks/seeds-10-29, "The T2 rule on T1', T3 and T5")
+num_envs: 256
 steps_per_iteration: 8
 updates_per_iteration: 100
 batch_size: 256
-buffer_size: 50000
+buffer_size: 200000
+average_actor_from: 0.6
+average_actor_of: actions
 lr_actor: 3.0e-4
 lr_critic: 3.0e-4
 hidden: [256, 256]

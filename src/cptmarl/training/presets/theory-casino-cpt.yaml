@@ -18,7 +18,11 @@ preact_limit: 2.0
 # no critic-guided action search: on 20 fresh seeds it made the neutral agent bet on 3 (it
 # chases the critic's noise near an optimum at the end of the range; docs/theory-checks/seeds-10-29)
 iterations: 100
-num_envs: 64
+# 256 episodes an iteration (4 rows each), the last 80,000 rows kept (about 78 iterations,
+# as 64 envs kept with 20,000), as theory-casino-neutral, where it stopped a fresh seed
+# betting; here the worst of 20 fresh seeds is 0.093 at 256 envs, 0.092 at 64
+# (docs/theory-checks/seeds-10-29)
+num_envs: 256
 steps_per_iteration: 4
 updates_per_iteration: 50
 batch_size: 256
@@ -27,7 +31,7 @@ batch_size: 256
 # inductor cache (1300-1700 on an earlier host), so a first run loses a few seconds; 700 with a
 # warm one (a rerun of this preset), which repays the compile several times over.
 compile: true
-buffer_size: 20000
+buffer_size: 80000
 hidden: [64, 64]
 lr_actor: 1.0e-3
 lr_critic: 1.0e-3

@@ -24,11 +24,14 @@ iterations: 160
 # actions over its second half, fitted as one network (docs/learner.md, "Self-play")
 average_actor_from: 0.5
 average_actor_of: actions
-num_envs: 64
+# 2048 episodes an iteration, as theory-br-cpt; the buffer keeps the last 10 iterations, as it
+# did at 64 envs (self-play: the opponent's recent bids). At 64 envs 3 of 20 fresh seeds missed
+# T3 (up to 2.39%); at 256 none did (0.87-1.67%; docs/theory-checks/seeds-10-29)
+num_envs: 256
 steps_per_iteration: 8
 updates_per_iteration: 100
 batch_size: 256
-buffer_size: 5000  # self-play: keep the opponent's recent bids
+buffer_size: 20000
 lr_actor: 3.0e-4
 lr_critic: 3.0e-4
 hidden: [128, 128]
