@@ -5,7 +5,7 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig8 (ours)
   source: cptmarl theory check T1′; the theoretical curve is computed by cptmarl.theory
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: as theory-sym-cpt with neutral bidders'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians for CPT bidders', setup: 'our choice: as theory-sym-cpt with neutral bidders, but 64 envs and buffer 5000 (theory-sym-cpt has four times both)'}
 env: auction
 env_kwargs: {n_bidders: 2, v_max: 100, mode: competitive}
 variant: distributional
@@ -24,6 +24,8 @@ iterations: 160
 # actions over its second half, fitted as one network (docs/learner.md, "Self-play")
 average_actor_from: 0.5
 average_actor_of: actions
+# 64 envs, not theory-sym-cpt's 256: on 20 fresh seeds none missed T1' at 64 (at most 1.43%),
+# one did at 256 (seed 15, 1.51%; docs/theory-checks/seeds-10-29)
 num_envs: 64
 steps_per_iteration: 8
 updates_per_iteration: 100
