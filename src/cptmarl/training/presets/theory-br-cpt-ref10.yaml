@@ -23,7 +23,7 @@ iterations: 100
 # theory-br-cpt's rule: 2048 episodes an iteration, the last 200,000 kept, and the run's policy
 # the average of its actor's bids over the last 40% of the iterations (the second half before).
 # With 64 envs, 3 of 20 fresh seeds missed T5 (up to 2.46%); with the rule none did
-# (0.19-1.67%; docs/theory-checks/seeds-10-29, "The T2 rule on T1', T3 and T5")
+# (0.19-1.67%; docs/theory-checks/seeds-10-29, "Four times the episodes")
 average_actor_from: 0.6
 average_actor_of: actions
 num_envs: 256

@@ -23,7 +23,7 @@ iterations: 100
 # theory-br-cpt's rule: 2048 episodes an iteration, the last 200,000 kept, and the run's policy
 # the average of its actor's bids over the last 40% of the iterations. With 64 envs and the last
 # actor, 5 of 20 fresh seeds missed T1' (up to 2.16%); with the rule none did (0.40-1.01%;
-# docs/theory-checks/seeds-10-29, "The T2 rule on T1', T3 and T5")
+# docs/theory-checks/seeds-10-29, "Four times the episodes")
 num_envs: 256
 steps_per_iteration: 8
 updates_per_iteration: 100
