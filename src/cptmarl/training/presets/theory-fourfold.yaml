@@ -5,14 +5,17 @@ paper_ref:
   table1_row: none (our theory check, not the paper's)
   figure: fig9 (ours)
   source: cptmarl theory check T4; the CPT and expected-value optima are computed by cptmarl.envs.lottery
-  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians', setup: 'our choice: lottery env (one agent per case, exposure theta in [0, 1] to the prospect against a sure amount), distributional variant with a mixture critic (8 weighted atoms, unit-mass CRPS steps so that 5% outcomes are not lost), actors kept out of tanh saturation, critic on own observation and action; critic lr 3e-3 (of 3e-4, 1e-3, 3e-3 tried on seeds 0-4, the only one with every case on the CPT side in every seed; held out on seeds 5-9: every case right in 4 of 5, gain_high wrong in seed 8)'}
+  provenance: {cpt_params: 'our choice: Tversky-Kahneman (1992) medians', setup: 'our choice: lottery env (one agent per case, exposure theta in [0, 1] to the prospect against a sure amount), distributional variant with a 64-quantile critic (a mixture critic of 8 weighted atoms with unit-mass CRPS steps before: with the critic-guided search it put the likely gain on the wrong side in 5 of seeds 0-29, the quantile critic in 1), actors kept out of tanh saturation, critic on own observation and action; critic lr 3e-3 (of 3e-4, 1e-3, 3e-3 tried on seeds 0-4, the only one with every case on the CPT side in every seed; held out on seeds 5-9: every case right in 4 of 5, gain_high wrong in seed 8)'}
 env: lottery
 variant: distributional
 agents: {alpha: 0.88, beta: 0.88, lam: 2.25, gamma: 0.61, delta: 0.69, weighting: tk}
 critic_input: own
-distribution: mixture
-n_atoms: 8
-mixture_loss: unit_mass
+# 64 quantiles, not the 8-atom mixture: the mixture smooths the likely gain's 5% outcome away at
+# middle exposures and so misreads its CPT slope (seeds 2, 5, 6, 8 and 14 of 0-29 wrong there);
+# the quantile critic put every case at the CPT corner on 29 of 30 seeds, and seed 29's likely
+# gain at the wrong one (docs/theory-checks/seeds-10-29, "T4")
+distribution: quantile
+n_quantiles: 64
 preact_limit: 2.0
 # critic-guided action search (docs/learner.md): the same setting in every theory preset
 action_search: 16
