@@ -289,7 +289,8 @@ def _learned_exposures(run_dir, config) -> list[float]:
     return ((setup.learner.act(obs, 0.0)[:, 0, 0, 0] + 1) / 2).tolist()  # [0, 1] Box
 
 
-#: The theory-fourfold preset's learner on one case, at a budget of seconds.
+#: The theory-fourfold preset's learner before its quantile critic (the mixture these exposures
+#: were measured with), on one case, at a budget of seconds.
 LOTTERY_RUN = {
     "env": f"gymnasium:{LOTTERY_ID}",
     "env_kwargs": {"case": "mixed"},

@@ -146,11 +146,10 @@ PROFILES: dict[str, dict[str, Any]] = {
             # at most 0.8x the tolerance): T5 at 75 iterations x 40 updates x batch 128 from 32
             # envs (the preset had 64 when this was chosen; it has 256 now). Per seed, % of
             # v_max from the best response (tolerance 2%): seeds 0-2 0.59, 0.64, 1.06 and 3-5
-            # 1.26, 1.41, 1.49; with 64 envs
-            # 1.21, 1.37, 1.89 and 0.89, 0.97, 2.37. Missed: 60 x 40 from 32 envs (2.95), 60 x
-            # 30 x batch 256 (4.24), 100 x 30 (2.19), 90 x 40 (1.87); 75 x 40 x 256 (1.30) cost
-            # 1.2x. No second check fits the 3 minutes (docs/reproduction.md, "The quick
-            # profile")
+            # 1.26, 1.41, 1.49; with 64 envs 1.21, 1.37, 1.89 and 0.89, 0.97, 2.37. Missed: 60
+            # x 40 from 32 envs (2.95), 60 x 30 x batch 256 (4.24), 100 x 30 (2.19), 90 x 40
+            # (1.87); 75 x 40 x 256 (1.30) cost 1.2x. No second check fits the 3 minutes
+            # (docs/reproduction.md, "The quick profile")
             "theory-br-cpt-ref10": {
                 "iterations": 75,
                 "updates_per_iteration": 40,
